@@ -1,1 +1,146 @@
-fn main() {}
+//! `perpetua`: the thesis's experiment (the default), and the benchmarks.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use perpetua_agent::Algorithm;
+use perpetua_engine::{episode_specs, run_episodes, summarize, Config};
+
+mod bench;
+mod figures;
+mod report;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "perpetua",
+    version,
+    about = "Perpetual sparse rewards: two UAVs learn with Q-learning or Q-learning guided by an HTN planner",
+    long_about = "perpetua reproduces the thesis \"Combining Learning With Knowledge-rich Planning Allows For \
+Efficient Multi-agent Solutions To The Problem Of Perpetual Sparse Rewards\". With no subcommand it runs \
+the thesis's experiment (chapter 4) with the embedded defaults and writes its results to results/.",
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    experiment: ExperimentArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the thesis's experiment: every algorithm over every start pair (the default).
+    Experiment(ExperimentArgs),
+    /// Measure the experiment's wall time, the HTN planner and the proximity index.
+    Bench(bench::BenchArgs),
+}
+
+/// The configuration every command shares.
+#[derive(Args, Debug, Clone, Default)]
+pub(crate) struct ConfigArgs {
+    /// World and experiment file (TOML) merged over the embedded defaults
+    /// (launch_scripts/worlds/thesis.toml).
+    #[arg(long, value_name = "FILE")]
+    world: Option<PathBuf>,
+    /// Override one configuration key, e.g. --set world.acceptance_radius=0.9 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+impl ConfigArgs {
+    pub(crate) fn load(&self, extra: &[String]) -> anyhow::Result<Config> {
+        let mut sets = self.set.clone();
+        sets.extend_from_slice(extra);
+        Config::load(self.world.as_deref(), &sets).map_err(|e| anyhow::anyhow!("invalid configuration: {e}"))
+    }
+}
+
+#[derive(Args, Debug, Clone, Default)]
+struct ExperimentArgs {
+    /// Experiment seed (default: the configuration's, 1).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Episode length, simulated seconds (default: the configuration's, 300).
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// Algorithms to run, comma-separated: q, q_htn, random, htn_only (default: all four).
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    algorithms: Option<Vec<String>>,
+    /// Directory for summary.json, summary.md, episodes.csv, timeseries.csv and figures/.
+    #[arg(long, value_name = "DIR", default_value = "results")]
+    out: PathBuf,
+    /// Worker threads (0: one per core).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    jobs: usize,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
+impl ExperimentArgs {
+    fn config(&self) -> anyhow::Result<Config> {
+        let mut extra = Vec::new();
+        if let Some(seed) = self.seed {
+            extra.push(format!("seed={seed}"));
+        }
+        if let Some(d) = self.duration {
+            extra.push(format!("duration_s={d:?}"));
+        }
+        if let Some(list) = &self.algorithms {
+            for name in list {
+                Algorithm::from_name(name.trim()).map_err(|e| anyhow::anyhow!("--algorithms: {e}"))?;
+            }
+            let quoted: Vec<String> = list.iter().map(|a| format!("\"{}\"", a.trim())).collect();
+            extra.push(format!("experiment.algorithms=[{}]", quoted.join(", ")));
+        }
+        self.config.load(&extra)
+    }
+}
+
+fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
+    let config = args.config()?;
+    let specs = episode_specs(&config);
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(specs.len() as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} episodes {pos}/{len} [{bar:40}] {elapsed_precise} eta {eta}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    let started = Instant::now();
+    let episodes = run_episodes(&config, &specs, args.jobs, &|_| bar.inc(1));
+    let wall_s = started.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let summary = summarize(&config, &episodes);
+    let threads = if args.jobs == 0 { rayon::current_num_threads() } else { args.jobs };
+    let run = report::RunInfo { wall_s, threads };
+    print!("{}", report::table(&config, &summary, &run));
+    report::write_all(&args.out, &config, &summary, &episodes, &run)
+        .with_context(|| format!("writing the results to {}", args.out.display()))?;
+    println!(
+        "results written to {}/ (summary.json, summary.md, episodes.csv, timeseries.csv, figures/)",
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        None => run_experiment(&cli.experiment),
+        Some(Command::Experiment(args)) => run_experiment(args),
+        Some(Command::Bench(args)) => bench::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -158,7 +158,7 @@ pub fn uav_domain() -> &'static UavDomain {
 }
 
 /// The plan for `uav` at way-point `me`: its moves, or `None`.
-pub fn plan(uav: usize, me: Cell, facts: PlanningFacts) -> Option<Vec<Move>> {
+pub fn plan(uav: usize, me: Cell, facts: impl Into<Rc<PlanningFacts>>) -> Option<Vec<Move>> {
     plan_traced(uav, me, facts, Verbosity::Silent, &mut |_| {})
 }
 
@@ -166,11 +166,11 @@ pub fn plan(uav: usize, me: Cell, facts: PlanningFacts) -> Option<Vec<Move>> {
 pub fn plan_traced(
     uav: usize,
     me: Cell,
-    facts: PlanningFacts,
+    facts: impl Into<Rc<PlanningFacts>>,
     verbosity: Verbosity,
     sink: &mut dyn FnMut(&str),
 ) -> Option<Vec<Move>> {
-    let state = PlanningState { me, moves: 0, facts: Rc::new(facts) };
+    let state = PlanningState { me, moves: 0, facts: facts.into() };
     let tasks = [Task::new("act", TaskArgs { uav, goal: None })];
     let result: Result<_, PlanError> = uav_domain().plan_traced(&state, &tasks, verbosity, sink);
     let plan = result.expect("the UAV domain declares every task it uses")?;

@@ -66,6 +66,9 @@ pub type Operator<S, A> = fn(&S, &A) -> Option<S>;
 /// or `None` when the method does not apply.
 pub type Method<S, A> = fn(&S, &A) -> Option<Vec<Task<A>>>;
 
+/// A compound task's methods, in the order they are tried, each named for the trace.
+pub type Methods<S, A> = Vec<(&'static str, Method<S, A>)>;
+
 /// A plan: the primitive tasks (operator applications) in order.
 pub type Plan<A> = Vec<Task<A>>;
 
@@ -108,7 +111,7 @@ impl TryFrom<u8> for Verbosity {
 /// methods in the order they are tried.
 pub struct Domain<S, A> {
     operators: Vec<(&'static str, Operator<S, A>)>,
-    methods: Vec<(&'static str, Vec<(&'static str, Method<S, A>)>)>,
+    methods: Vec<(&'static str, Methods<S, A>)>,
 }
 
 impl<S, A> Default for Domain<S, A> {

@@ -153,7 +153,8 @@ impl ActionServer {
         &self.pops
     }
 
-    /// Pops made from a way-point other than the bubble's.
+    /// Pops by a UAV that was not flying to (or holding at) the bubble's
+    /// way-point: the thesis's occasional pop from a neighbouring way-point.
     pub fn off_target_pops(&self) -> u64 {
         self.off_target_pops
     }
@@ -166,10 +167,16 @@ impl ActionServer {
     /// Applies the laws at `t` and credits each pop to its UAV.
     pub fn apply_laws(&mut self, t: f64, positions: &[Point3<f64>]) -> LawsOutcome {
         let outcome = self.world.apply_laws(t, positions);
+        let grid = &self.world.config().grid;
         for pop in &outcome.pops {
             self.pops[pop.uav] += 1;
             self.reward_since_decision[pop.uav] += 1;
-            self.off_target_pops += u64::from(pop.off_target);
+            // A UAV pops a bubble it flies to almost as soon as it sets off
+            // (the radius nearly reaches the neighbouring way-point), so
+            // what counts is where it was going, not where it is.
+            let aim =
+                self.active[pop.uav].map_or_else(|| grid.nearest_cell(&positions[pop.uav]), |m| m.target);
+            self.off_target_pops += u64::from(aim != self.world.bubbles()[pop.bubble].cell);
         }
         outcome
     }

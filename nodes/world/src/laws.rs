@@ -34,9 +34,6 @@ pub struct Pop {
     pub uav: usize,
     /// Distance from the UAV to the bubble's centre at the pop, metres.
     pub distance: f64,
-    /// Whether the UAV was nearer another way-point than the bubble's one:
-    /// the thesis's occasional pop from a neighbouring way-point.
-    pub off_target: bool,
 }
 
 /// What one application of the laws changed.
@@ -176,8 +173,7 @@ impl World {
             b.available = false;
             b.popped_at = Some(t);
             self.popped.push(bubble);
-            let off_target = self.config.grid.nearest_cell(&positions[uav]) != b.cell;
-            pops.push(Pop { bubble, uav, distance, off_target });
+            pops.push(Pop { bubble, uav, distance });
         }
     }
 

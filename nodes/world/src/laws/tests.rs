@@ -16,7 +16,6 @@ fn a_uav_within_the_radius_pops_and_is_credited() {
     assert_eq!(out.pops.len(), 1);
     assert_eq!(out.pops[0].bubble, 0);
     assert_eq!(out.pops[0].uav, 0);
-    assert!(!out.pops[0].off_target);
     assert!(!w.bubbles()[0].available);
     // Already popped: no second reward.
     assert!(w.apply_laws(0.02, &[p(-2.0, 0.0, 2.0), FAR]).pops.is_empty());
@@ -30,7 +29,6 @@ fn the_radius_is_strict_and_a_neighbour_can_pop_occasionally() {
     // 0.95 m away, at the neighbouring way-point (-2, 1, 2) within tolerance.
     let out = w.apply_laws(0.02, &[p(-2.0, 0.95, 2.0)]);
     assert_eq!(out.pops.len(), 1);
-    assert!(out.pops[0].off_target);
 }
 
 #[test]

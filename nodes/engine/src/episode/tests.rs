@@ -1,0 +1,123 @@
+use super::*;
+use crate::config::Config;
+
+fn spec(algorithm: Algorithm, a: (i32, i32, i32), b: (i32, i32, i32)) -> EpisodeSpec {
+    EpisodeSpec { algorithm, starts: vec![Cell::new(a.0, a.1, a.2), Cell::new(b.0, b.1, b.2)] }
+}
+
+fn short(duration: f64) -> Config {
+    let mut c = Config::thesis();
+    c.duration_s = duration;
+    c
+}
+
+#[test]
+fn the_same_seed_gives_the_same_time_series_bit_for_bit() {
+    let c = short(120.0);
+    let a = run_episode(&c, spec(Algorithm::QHtn, (0, 1, 0), (1, 1, 1)));
+    let b = run_episode(&c, spec(Algorithm::QHtn, (0, 1, 0), (1, 1, 1)));
+    assert_eq!(a, b);
+    let bits = |r: &EpisodeResult| -> Vec<u64> {
+        r.samples.iter().flat_map(|s| s.uavs.iter().map(|u| u.cumulative_reward.to_bits())).collect()
+    };
+    assert_eq!(bits(&a), bits(&b));
+    let mut other_seed = c.clone();
+    other_seed.seed = 2;
+    assert_ne!(a, run_episode(&other_seed, spec(Algorithm::QHtn, (0, 1, 0), (1, 1, 1))));
+}
+
+#[test]
+fn samples_every_second_from_zero_to_the_end() {
+    let r = run_episode(&short(10.5), spec(Algorithm::Q, (0, 1, 0), (1, 1, 1)));
+    let times: Vec<f64> = r.samples.iter().map(|s| s.t).collect();
+    assert_eq!(times.len(), 12, "{times:?}");
+    assert_eq!(times[0], 0.0);
+    assert!((times[10] - 10.0).abs() < 1e-9);
+    assert!((times[11] - 10.5).abs() < 1e-9);
+}
+
+#[test]
+fn both_uavs_move_learn_and_collect() {
+    let r = run_episode(&short(300.0), spec(Algorithm::QHtn, (0, 1, 0), (1, 1, 1)));
+    for u in &r.last().uavs {
+        assert!(u.decisions > 50, "{u:?}");
+        assert!(u.pops > 5, "{u:?}");
+        assert!(u.cumulative_reward > 0.0, "{u:?}");
+        assert!(u.states_visited > 1, "{u:?}");
+        assert!(u.sources.planner > u.sources.random, "{u:?}");
+    }
+    // Monotone metrics never go down.
+    for w in r.samples.windows(2) {
+        for (a, b) in w[0].uavs.iter().zip(&w[1].uavs) {
+            assert!(b.pops >= a.pops && b.states_visited >= a.states_visited);
+            assert!(b.cumulative_reward >= a.cumulative_reward);
+        }
+    }
+}
+
+#[test]
+fn a_uav_starting_on_a_bubble_pops_it_at_t0_as_its_first_moves_reward() {
+    let mut engine = Engine::new(&short(30.0), spec(Algorithm::Q, (0, 0, 0), (1, 1, 1)));
+    engine.step(&mut NoObserver);
+    assert_eq!(engine.server().pops(), &[1, 0]);
+    assert_eq!(engine.sample().uavs[0].cumulative_reward, 0.0, "not credited before the move ends");
+    while engine.controllers()[0].telemetry().moves_finished == 0 {
+        engine.step(&mut NoObserver);
+    }
+    assert!(engine.controllers()[0].telemetry().cumulative_reward >= 1.0);
+}
+
+#[test]
+fn rewards_of_moves_still_running_at_the_end_are_pops_but_not_learned() {
+    let mut engine = Engine::new(&short(40.0), spec(Algorithm::QHtn, (0, 1, 0), (1, 1, 1)));
+    while !engine.finished() {
+        engine.step(&mut NoObserver);
+    }
+    for (c, &pops) in engine.controllers().iter().zip(engine.server().pops()) {
+        let learned = c.telemetry().rewards;
+        assert!(learned <= u64::from(pops));
+        assert!(u64::from(pops) - learned <= 1, "at most the running move's pop is unlearned");
+    }
+}
+
+#[test]
+fn off_target_pops_happen_occasionally_at_098_and_never_at_090() {
+    let mut c = short(300.0);
+    let specs: Vec<EpisodeSpec> = c
+        .start_sets()
+        .into_iter()
+        .take(10)
+        .map(|starts| EpisodeSpec { algorithm: Algorithm::Q, starts })
+        .collect();
+    let count = |c: &Config| {
+        specs
+            .iter()
+            .map(|s| run_episode(c, s.clone()))
+            .fold((0u64, 0u64), |(off, all), r| (off + r.off_target_pops, all + u64::from(r.pops_sum())))
+    };
+    let (off, all) = count(&c);
+    let share = off as f64 / all as f64;
+    assert!(share > 0.0 && share < 0.15, "{off} of {all} pops off target");
+    c.world.acceptance_radius = 0.9;
+    assert_eq!(count(&c).0, 0);
+}
+
+#[test]
+fn a_large_world_with_eight_uavs_runs() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../launch_scripts/worlds/large.toml");
+    let mut c = Config::load(Some(std::path::Path::new(path)), &[]).unwrap();
+    c.duration_s = 60.0;
+    for algorithm in Algorithm::ALL {
+        let r = run_episode(&c, EpisodeSpec { algorithm, starts: c.start_sets()[0].clone() });
+        assert_eq!(r.last().uavs.len(), 8);
+        assert!(r.last().uavs.iter().all(|u| u.decisions > 5), "{algorithm}");
+    }
+}
+
+#[test]
+fn a_single_uav_runs() {
+    let c = Config::load(None, &["experiment.uavs=1".into()]).unwrap();
+    let r = run_episode(&c, EpisodeSpec { algorithm: Algorithm::QHtn, starts: c.start_sets()[1].clone() });
+    assert!(r.pops_sum() > 10);
+    assert_eq!(r.last().collisions, 0);
+}

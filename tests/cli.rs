@@ -1,0 +1,140 @@
+//! The `perpetua` command as a user runs it: the experiment's files, its
+//! flags, and clear errors with a non-zero exit for bad input.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn perpetua(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_perpetua")).args(args).output().expect("perpetua runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn the_experiment_writes_every_output_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("results");
+    let o = perpetua(&["--duration", "30", "--quiet", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("| q_htn | 30 |"), "{stdout}");
+    assert!(stdout.contains("reward ~19 [19, 21]"), "the thesis's figures beside ours: {stdout}");
+    assert!(stdout.contains("planning collects more:"), "{stdout}");
+
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in ["seed", "duration_s", "world", "wall_s", "algorithms", "comparisons"] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(summary["duration_s"], 30.0);
+    for a in ["q", "q_htn", "random", "htn_only"] {
+        let s = &summary["algorithms"][a];
+        assert_eq!(s["episodes"], 30, "{a}");
+        for m in [
+            "cumulative_reward_sum",
+            "pops_sum",
+            "states_visited_uav_0",
+            "states_visited_uav_1",
+            "collisions",
+        ] {
+            for k in ["mean", "sd", "min", "max"] {
+                assert!(s[m][k].is_number(), "{a}.{m}.{k}");
+            }
+        }
+    }
+    let c = &summary["comparisons"][0];
+    assert_eq!((c["a"].as_str(), c["b"].as_str()), (Some("q_htn"), Some("q")));
+    for k in ["welch_p", "mann_whitney_p", "brown_forsythe_p"] {
+        assert!(c[k].is_number(), "{k}");
+    }
+
+    let episodes = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
+    assert_eq!(episodes.lines().count(), 1 + 120);
+    let timeseries = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    // 31 samples (0..=30 s) x 2 UAVs x 120 episodes, and the header.
+    assert_eq!(timeseries.lines().count(), 1 + 31 * 2 * 120);
+    assert!(std::fs::read_to_string(out.join("summary.md")).unwrap().contains("Brown-Forsythe"));
+
+    let figures: Vec<_> =
+        std::fs::read_dir(out.join("figures")).unwrap().map(|e| e.unwrap().path()).collect();
+    for n in 1..=12 {
+        let prefix = format!("fig_4_{n:02}_");
+        let fig = figures
+            .iter()
+            .find(|p| p.file_name().unwrap().to_str().unwrap().starts_with(&prefix))
+            .unwrap_or_else(|| panic!("figure 4.{n} is missing"));
+        let bytes = std::fs::read(fig).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", fig.display());
+        assert!(bytes.len() > 10_000, "{} looks empty", fig.display());
+    }
+}
+
+#[test]
+fn results_do_not_change_with_jobs_or_algorithms() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec!["--duration", "20", "--quiet", "--seed", "5", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let o = perpetua(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read_to_string(out.join("episodes.csv")).unwrap()
+    };
+    let one = run("one", &["--jobs", "1"]);
+    let two = run("two", &["--jobs", "2"]);
+    assert_eq!(one, two);
+    let q_htn_only = run("q_htn", &["--algorithms", "q_htn"]);
+    let rows = |csv: &str, a: &str| -> Vec<String> {
+        csv.lines().filter(|l| l.starts_with(&format!("{a},"))).map(str::to_owned).collect()
+    };
+    assert_eq!(rows(&one, "q_htn"), rows(&q_htn_only, "q_htn"));
+    assert_eq!(rows(&q_htn_only, "q").len(), 0);
+}
+
+#[test]
+fn bad_configuration_is_a_clear_error_and_a_non_zero_exit() {
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["--set", "world.acceptance_radius=-1"],
+            "world.acceptance_radius: must be a positive finite number",
+        ),
+        (&["--set", "world.acceptance_radiuss=1"], "unknown key 'acceptance_radiuss'"),
+        (&["--algorithms", "q,sarsa"], "unknown algorithm 'sarsa'; allowed: q, q_htn, random, htn_only"),
+        (&["--duration", "0"], "duration_s: must be a positive finite number"),
+        (&["--set", "physics.dt=nan"], "physics.dt"),
+        (&["--world", "/nonexistent/world.toml"], "cannot read world file"),
+    ];
+    for (args, expected) in cases {
+        let mut a = args.to_vec();
+        a.extend_from_slice(&["--out", "/nonexistent/never-written"]);
+        let o = perpetua(&a);
+        assert!(!o.status.success(), "{args:?} should fail");
+        assert!(stderr(&o).contains(expected), "{args:?}: {}", stderr(&o));
+    }
+    assert!(!Path::new("/nonexistent/never-written").exists());
+}
+
+#[test]
+fn help_documents_every_flag() {
+    let o = perpetua(&["experiment", "--help"]);
+    let help = String::from_utf8_lossy(&o.stdout);
+    for flag in ["--seed", "--duration", "--algorithms", "--world", "--out", "--jobs", "--set"] {
+        assert!(help.contains(flag), "{flag} missing from --help:\n{help}");
+    }
+    let o = perpetua(&["--help"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("bench"));
+}
+
+#[test]
+fn a_world_file_runs_the_large_world() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_scripts/worlds/large.toml");
+    let out = dir.path().join("large");
+    let o = perpetua(&["--world", world, "--duration", "20", "--quiet", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["algorithms"]["q"]["states_visited_uav_7"].is_object());
+}
