@@ -4,12 +4,10 @@ fn grid(nx: u32, ny: u32, nz: u32) -> Grid {
     Grid { origin: [0.0; 3], size: [nx, ny, nz], spacing: 1.0 }
 }
 
-fn facts(
-    grid: Grid,
-    bubbles: &[(i32, i32, i32)],
-    others: &[((i32, i32, i32), Option<(i32, i32, i32)>)],
-) -> PlanningFacts {
-    let cell = |(x, y, z): (i32, i32, i32)| Cell::new(x, y, z);
+type Xyz = (i32, i32, i32);
+
+fn facts(grid: Grid, bubbles: &[Xyz], others: &[(Xyz, Option<Xyz>)]) -> PlanningFacts {
+    let cell = |(x, y, z): Xyz| Cell::new(x, y, z);
     PlanningFacts {
         grid,
         bubbles: bubbles.iter().copied().map(cell).collect(),
