@@ -7,16 +7,18 @@ use nalgebra::Point3;
 /// A static set of points (the bubbles' registered places) indexed by x.
 #[derive(Debug, Clone, Default)]
 pub struct ProximityIndex {
-    /// (x, id) sorted by x, then id: the window is a contiguous run.
-    by_x: Vec<(f64, u32)>,
+    /// (point, id) sorted by x, then id: the window is a contiguous run,
+    /// and the exact checks read it in order (no jumps through memory).
+    by_x: Vec<(Point3<f64>, u32)>,
     points: Vec<Point3<f64>>,
 }
 
 impl ProximityIndex {
     /// Indexes `points`; a point's id is its position in the slice.
     pub fn new(points: &[Point3<f64>]) -> Self {
-        let mut by_x: Vec<(f64, u32)> = points.iter().enumerate().map(|(i, p)| (p.x, i as u32)).collect();
-        by_x.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut by_x: Vec<(Point3<f64>, u32)> =
+            points.iter().enumerate().map(|(i, p)| (*p, i as u32)).collect();
+        by_x.sort_by(|a, b| a.0.x.total_cmp(&b.0.x).then(a.1.cmp(&b.1)));
         Self { by_x, points: points.to_vec() }
     }
 
@@ -35,10 +37,10 @@ impl ProximityIndex {
         &self.points[id as usize]
     }
 
-    /// The ids of the points whose x lies in [x - r, x + r]: the candidates.
-    pub fn x_window(&self, x: f64, r: f64) -> &[(f64, u32)] {
-        let lo = self.by_x.partition_point(|&(px, _)| px < x - r);
-        let hi = self.by_x.partition_point(|&(px, _)| px <= x + r);
+    /// The points (and ids) whose x lies in [x - r, x + r]: the candidates.
+    pub fn x_window(&self, x: f64, r: f64) -> &[(Point3<f64>, u32)] {
+        let lo = self.by_x.partition_point(|(p, _)| p.x < x - r);
+        let hi = self.by_x.partition_point(|(p, _)| p.x <= x + r);
         &self.by_x[lo..hi.max(lo)]
     }
 
@@ -47,10 +49,10 @@ impl ProximityIndex {
     pub fn for_each_within(&self, p: &Point3<f64>, r: f64, mut found: impl FnMut(u32, f64)) -> usize {
         let window = self.x_window(p.x, r);
         let r2 = r * r;
-        for &(_, id) in window {
-            let d2 = (self.points[id as usize] - p).norm_squared();
+        for (q, id) in window {
+            let d2 = (q - p).norm_squared();
             if d2 < r2 {
-                found(id, d2.sqrt());
+                found(*id, d2.sqrt());
             }
         }
         window.len()
