@@ -12,6 +12,7 @@ use perpetua_engine::{episode_specs, run_episodes, summarize, Config};
 
 mod bench;
 mod figures;
+mod launch;
 mod report;
 
 #[derive(Parser, Debug)]
@@ -37,6 +38,16 @@ enum Command {
     Experiment(ExperimentArgs),
     /// Measure the experiment's wall time, the HTN planner and the proximity index.
     Bench(bench::BenchArgs),
+    /// Run one episode as the four ROS 2 nodes over DDS (physics, action_server, two uav_controllers).
+    Launch(launch::LaunchArgs),
+    /// Run one node program: physics, action_server or uav_controller, with --ros-args.
+    Node {
+        /// physics, action_server or uav_controller.
+        name: String,
+        /// The node's arguments: --ros-args -p name:=value -r from:=to --params-file FILE ...
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
 }
 
 /// The configuration every command shares.
@@ -135,6 +146,8 @@ fn main() -> ExitCode {
         None => run_experiment(&cli.experiment),
         Some(Command::Experiment(args)) => run_experiment(args),
         Some(Command::Bench(args)) => bench::run(args),
+        Some(Command::Launch(args)) => launch::run(args),
+        Some(Command::Node { name, args }) => return perpetua::node_main(name, args.clone()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

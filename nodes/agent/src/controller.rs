@@ -308,6 +308,12 @@ impl Controller {
         decision
     }
 
+    /// Drops the pending decision without learning from it: its move was
+    /// never executed (the goal was refused or lost).
+    pub fn abandon(&mut self) {
+        self.pending = None;
+    }
+
     /// Learns from the result of the pending decision's move: the Q update
     /// and the cumulative reward. Returns the new Q(s, a), or `None` when no
     /// decision was pending (a result this controller did not ask for).

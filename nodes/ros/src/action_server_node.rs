@@ -1,0 +1,526 @@
+//! The `action_server` node: the laws of the environment
+//! (perpetua-world's `ActionServer`) over DDS. It applies the laws at each
+//! tick of the UAVs' poses, credits rewards (`uavN_reward_collected`),
+//! publishes each UAV's state (`uav_N`), the bubbles and the markers,
+//! serves `add_model`/`delete_model`, and executes each UAV's moves as the
+//! `uav_N/move` action, sending the setpoints.
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use anyhow::anyhow;
+use nalgebra::Point3;
+use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped, Vector3};
+use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_Result};
+use perpetua_msgs::perpetua_msgs::msg::{Bubble, Bubbles, RewardCollected, UavState as UavStateMsg};
+use perpetua_msgs::perpetua_msgs::srv::{
+    AddModel, AddModel_Request, AddModel_Response, DeleteModel, DeleteModel_Request, DeleteModel_Response,
+};
+use perpetua_msgs::ros2::{action_type_name, message_type_name, service_type_name};
+use perpetua_msgs::std_msgs::msg::ColorRGBA;
+use perpetua_msgs::visualization_msgs::msg::{Marker, MarkerArray};
+use perpetua_world::{ActionServer, Cell, Move as GridMove, MoveEnd, MoveGoal, MoveResult, StateSpace};
+use ros2_client::action::{ActionServerQosPolicies, GoalId};
+use ros2_client::action_msgs::{GoalInfo, GoalStatus, GoalStatusArray, GoalStatusEnum};
+use ros2_client::log::LogLevel;
+use ros2_client::{ParameterValue as P, RmwRequestId};
+
+use crate::graph::{
+    header, latched_qos, point, point3, reward_topic, seconds, state_message, state_topic, stream_qos, time,
+    uav_topic, EVENT_DEPTH,
+};
+use crate::runtime::{ParamSpec, RosNode};
+use crate::{config_params, load_config, service_mapping};
+
+/// The parameters of the action server.
+pub fn params() -> Vec<ParamSpec> {
+    let mut p = config_params();
+    p.extend([
+        ParamSpec::new("uavs", P::Integer(2), "number of UAVs"),
+        ParamSpec::new(
+            "service_mapping",
+            P::String("enhanced".into()),
+            "enhanced (Fast DDS, Jazzy's default) or cyclone",
+        ),
+        ParamSpec::new(
+            "state_period_s",
+            P::Double(0.1),
+            "publish each UAV's state at least this often, simulated s",
+        ),
+    ]);
+    p
+}
+
+type MoveServer = ros2_client::action::ActionServer<Move_Goal, Move_Result, Move_Feedback>;
+
+/// One UAV's goal, from acceptance until its result has been fetched.
+struct Goal {
+    id: GoalId,
+    accepted: ros2_client::builtin_interfaces::Time,
+    status: GoalStatusEnum,
+    result: Option<Move_Result>,
+    result_requests: Vec<RmwRequestId>,
+}
+
+fn goal_of(msg: &Move_Goal, grid: &perpetua_world::Grid) -> Result<MoveGoal, String> {
+    if msg.r#move.is_empty() {
+        let p = point3(&msg.target);
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(format!("target {:?} is not finite", msg.target));
+        }
+        grid.cell_at(&p)
+            .map(MoveGoal::Waypoint)
+            .ok_or_else(|| format!("target {:?} is not a way-point of the grid", msg.target))
+    } else {
+        GridMove::from_name(&msg.r#move).map(MoveGoal::Step).ok_or_else(|| {
+            format!(
+                "unknown move '{}'; allowed: move_left, move_right, move_backward, move_forward, move_down, \
+                 move_up, or an empty move with a target way-point",
+                msg.r#move
+            )
+        })
+    }
+}
+
+/// Runs the action server until it is stopped.
+pub fn run(args: Vec<String>) -> anyhow::Result<()> {
+    let mut ros = RosNode::start("action_server", &params(), args)?;
+    let config = load_config(&ros)?;
+    let n = usize::try_from(ros.i64("uavs"))
+        .ok()
+        .filter(|&n| n >= 1)
+        .ok_or_else(|| anyhow!("parameter 'uavs' must be at least 1"))?;
+    let mapping = service_mapping(&ros.string("service_mapping"))?;
+    let grid = config.world.grid.clone();
+    let space = StateSpace::new(&grid, config.world.bubbles.len()).expect("checked by the config loader");
+    let mut core = ActionServer::new(&config.world, config.move_params(), n);
+
+    let node = &mut ros.node;
+    let names = &ros.names;
+    let mut pose_subs = Vec::new();
+    let mut setpoint_pubs = Vec::new();
+    let mut state_pubs = Vec::new();
+    let mut reward_pubs = Vec::new();
+    let mut move_servers: Vec<MoveServer> = Vec::new();
+    let service_qos = stream_qos(10);
+    for uav in 0..n {
+        let t = node.create_topic(
+            &names.name(&uav_topic(uav, "pose"))?,
+            message_type_name::<PoseStamped>(),
+            &stream_qos(10),
+        )?;
+        pose_subs.push(node.create_subscription::<PoseStamped>(&t, None)?);
+        let t = node.create_topic(
+            &names.name(&uav_topic(uav, "setpoint"))?,
+            message_type_name::<PointStamped>(),
+            &latched_qos(1),
+        )?;
+        setpoint_pubs.push(node.create_publisher::<PointStamped>(&t, None)?);
+        let t = node.create_topic(
+            &names.name(&state_topic(uav))?,
+            message_type_name::<UavStateMsg>(),
+            &latched_qos(1),
+        )?;
+        state_pubs.push(node.create_publisher::<UavStateMsg>(&t, None)?);
+        let t = node.create_topic(
+            &names.name(&reward_topic(uav))?,
+            message_type_name::<RewardCollected>(),
+            &latched_qos(EVENT_DEPTH),
+        )?;
+        reward_pubs.push(node.create_publisher::<RewardCollected>(&t, None)?);
+        let qos = ActionServerQosPolicies {
+            goal_service: service_qos.clone(),
+            result_service: service_qos.clone(),
+            cancel_service: service_qos.clone(),
+            feedback_publisher: stream_qos(1),
+            status_publisher: latched_qos(1),
+        };
+        move_servers.push(node.create_action_server::<Move_Goal, Move_Result, Move_Feedback>(
+            mapping,
+            &names.name(&uav_topic(uav, "move"))?,
+            &action_type_name::<Move>(),
+            qos,
+        )?);
+    }
+    let t = node.create_topic(&names.name("bubbles")?, message_type_name::<Bubbles>(), &latched_qos(1))?;
+    let bubbles_pub = node.create_publisher::<Bubbles>(&t, None)?;
+    let t =
+        node.create_topic(&names.name("markers")?, message_type_name::<MarkerArray>(), &latched_qos(1))?;
+    let markers_pub = node.create_publisher::<MarkerArray>(&t, None)?;
+    let add_server = node.create_server::<AddModel_Request, AddModel_Response>(
+        mapping,
+        &names.name("add_model")?,
+        &service_type_name::<AddModel>(),
+        service_qos.clone(),
+        service_qos.clone(),
+    )?;
+    let delete_server = node.create_server::<DeleteModel_Request, DeleteModel_Response>(
+        mapping,
+        &names.name("delete_model")?,
+        &service_type_name::<DeleteModel>(),
+        service_qos.clone(),
+        service_qos,
+    )?;
+    ros.log(
+        LogLevel::Info,
+        &format!(
+            "{n} UAVs, {} bubbles, r = {} m",
+            config.world.bubbles.len(),
+            config.world.acceptance_radius
+        ),
+    );
+
+    let mut latest: Vec<Option<(f64, Point3<f64>)>> = vec![None; n];
+    let mut positions: Vec<Point3<f64>> = vec![Point3::origin(); n];
+    let mut now = -1.0f64;
+    let mut goals: Vec<Option<Goal>> = (0..n).map(|_| None).collect();
+    let mut finished: Vec<VecDeque<Goal>> = (0..n).map(|_| VecDeque::new()).collect();
+    let mut last_state: Vec<Option<(f64, UavStateMsg)>> = vec![None; n];
+    let (mut next_bubbles, mut next_markers, mut bubbles_dirty) = (0.0, 0.0, true);
+    let state_period = ros.f64("state_period_s");
+
+    let bubbles_msg = |core: &ActionServer, t: f64| Bubbles {
+        header: header(t),
+        bubbles: core
+            .world()
+            .bubbles()
+            .iter()
+            .map(|b| Bubble {
+                name: b.name.clone(),
+                position: point(&b.position),
+                available: b.available,
+                popped_at: b.popped_at.map(time).unwrap_or_default(),
+            })
+            .collect(),
+    };
+    let publish_status = |server: &MoveServer, current: &Option<Goal>, done: &VecDeque<Goal>| {
+        let list = current.iter().chain(done.iter()).map(|g| GoalStatus {
+            goal_info: GoalInfo { goal_id: g.id, stamp: g.accepted },
+            status: g.status,
+        });
+        let _ = server.send_goal_statuses(GoalStatusArray { status_list: list.collect() });
+    };
+
+    loop {
+        let mut idle = true;
+        // Poses: a tick is complete when every UAV has reported the same stamp.
+        for (uav, sub) in pose_subs.iter().enumerate() {
+            loop {
+                match sub.take() {
+                    Ok(Some((pose, _))) => {
+                        idle = false;
+                        let p = point3(&pose.pose.position);
+                        if p.iter().all(|v| v.is_finite()) {
+                            latest[uav] = Some((seconds(&pose.header.stamp), p));
+                        } else {
+                            ros.log(
+                                LogLevel::Warn,
+                                &format!("dropped a pose of UAV {uav} that is not finite"),
+                            );
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        ros.log(LogLevel::Warn, &format!("dropped a malformed pose of UAV {uav}: {e:?}"));
+                        break;
+                    }
+                }
+            }
+        }
+        let tick = match latest.first().copied().flatten() {
+            Some((t, _)) if t > now && latest.iter().all(|l| l.is_some_and(|(lt, _)| lt == t)) => Some(t),
+            _ => None,
+        };
+        if let Some(t) = tick {
+            now = t;
+            for (uav, l) in latest.iter().enumerate() {
+                positions[uav] = l.expect("complete tick").1;
+            }
+            let laws = core.apply_laws(t, &positions);
+            for pop in &laws.pops {
+                let b = &core.world().bubbles()[pop.bubble];
+                let msg = RewardCollected {
+                    header: header(t),
+                    uav_id: pop.uav as u32,
+                    bubble_name: b.name.clone(),
+                    bubble_position: point(&b.position),
+                    reward: 1,
+                    total: core.pops()[pop.uav],
+                };
+                let _ = reward_pubs[pop.uav].publish(msg);
+            }
+            bubbles_dirty |= !laws.pops.is_empty() || !laws.relapses.is_empty();
+            for uav in 0..n {
+                if let Some(result) = core.finish_move(uav, t, &positions) {
+                    let status =
+                        if result.success() { GoalStatusEnum::Succeeded } else { GoalStatusEnum::Aborted };
+                    if !result.success() {
+                        ros.log(LogLevel::Warn, &format!("UAV {uav}: {}", result.message));
+                    }
+                    complete(
+                        &grid,
+                        &space,
+                        uav,
+                        t,
+                        &positions,
+                        &mut goals[uav],
+                        &mut finished[uav],
+                        &move_servers[uav],
+                        status,
+                        &result,
+                    );
+                    publish_status(&move_servers[uav], &goals[uav], &finished[uav]);
+                } else if let (Some(g), Some((p, left))) = (&goals[uav], core.feedback(uav, &positions)) {
+                    let _ = move_servers[uav]
+                        .send_feedback(g.id, Move_Feedback { position: point(&p), distance_left: left });
+                }
+            }
+        }
+
+        // Goals, results and cancels of each UAV's move action.
+        for uav in 0..n {
+            let server = &move_servers[uav];
+            while let Ok(Some((req_id, request))) = server.receive_goal() {
+                idle = false;
+                let verdict = if now < 0.0 {
+                    Err("no pose received yet from the physics node".to_owned())
+                } else {
+                    goal_of(&request.goal, &grid)
+                        .and_then(|g| core.start_move(uav, g, now, &positions).map_err(|e| e.to_string()))
+                };
+                let stamp =
+                    ros2_client::builtin_interfaces::Time::from_nanos((now.max(0.0) * 1e9).round() as i64);
+                match verdict {
+                    Ok(setpoint) => {
+                        let _ = setpoint_pubs[uav]
+                            .publish(PointStamped { header: header(now), point: point(&setpoint) });
+                        let _ = server.send_goal_response(
+                            req_id,
+                            ros2_client::action::SendGoalResponse { accepted: true, stamp },
+                        );
+                        goals[uav] = Some(Goal {
+                            id: request.goal_id,
+                            accepted: stamp,
+                            status: GoalStatusEnum::Executing,
+                            result: None,
+                            result_requests: Vec::new(),
+                        });
+                    }
+                    Err(reason) => {
+                        ros.log(LogLevel::Warn, &format!("rejected a move goal for UAV {uav}: {reason}"));
+                        let _ = server.send_goal_response(
+                            req_id,
+                            ros2_client::action::SendGoalResponse { accepted: false, stamp },
+                        );
+                    }
+                }
+                publish_status(server, &goals[uav], &finished[uav]);
+            }
+            while let Ok(Some((req_id, request))) = server.receive_result_request() {
+                idle = false;
+                let key = request.goal_id;
+                if let Some(g) = goals[uav].as_mut().filter(|g| g.id == key) {
+                    g.result_requests.push(req_id);
+                } else if let Some(g) = finished[uav].iter().find(|g| g.id == key) {
+                    let result = g.result.clone().unwrap_or_default();
+                    let _ = server.send_result(
+                        req_id,
+                        ros2_client::action::GetResultResponse { status: g.status, result },
+                    );
+                } else {
+                    let _ = server.send_result(
+                        req_id,
+                        ros2_client::action::GetResultResponse {
+                            status: GoalStatusEnum::Unknown,
+                            result: Move_Result::default(),
+                        },
+                    );
+                }
+            }
+            while let Ok(Some((req_id, _request))) = server.receive_cancel_request() {
+                idle = false;
+                // One goal at a time per UAV: a cancel request cancels it.
+                let response = match (&goals[uav], core.cancel_move(uav, now, &positions)) {
+                    (Some(g), Some((result, hold))) => {
+                        let info = GoalInfo { goal_id: g.id, stamp: g.accepted };
+                        let _ = setpoint_pubs[uav]
+                            .publish(PointStamped { header: header(now), point: point(&hold) });
+                        complete(
+                            &grid,
+                            &space,
+                            uav,
+                            now,
+                            &positions,
+                            &mut goals[uav],
+                            &mut finished[uav],
+                            server,
+                            GoalStatusEnum::Canceled,
+                            &result,
+                        );
+                        ros2_client::action_msgs::CancelGoalResponse {
+                            return_code: ros2_client::action_msgs::CancelGoalResponseEnum::None,
+                            goals_canceling: vec![info],
+                        }
+                    }
+                    _ => ros2_client::action_msgs::CancelGoalResponse {
+                        return_code: ros2_client::action_msgs::CancelGoalResponseEnum::UnknownGoal,
+                        goals_canceling: vec![],
+                    },
+                };
+                let _ = server.send_cancel_response(req_id, response);
+                publish_status(server, &goals[uav], &finished[uav]);
+            }
+        }
+
+        // The bubble services.
+        while let Ok(Some((req_id, request))) = delete_server.receive_request() {
+            idle = false;
+            let t = now.max(0.0);
+            let response = match core.world_mut().delete_model(&request.name, t) {
+                Ok(_) => {
+                    bubbles_dirty = true;
+                    DeleteModel_Response {
+                        success: true,
+                        status_message: format!("deleted '{}'", request.name),
+                    }
+                }
+                Err(why) => DeleteModel_Response { success: false, status_message: why },
+            };
+            let _ = delete_server.send_response(req_id, response);
+        }
+        while let Ok(Some((req_id, request))) = add_server.receive_request() {
+            idle = false;
+            let position =
+                request.has_position.then_some([request.position.x, request.position.y, request.position.z]);
+            let response = match core.world_mut().add_model(&request.name, position) {
+                Ok(_) => {
+                    bubbles_dirty = true;
+                    AddModel_Response { success: true, status_message: format!("added '{}'", request.name) }
+                }
+                Err(why) => AddModel_Response { success: false, status_message: why },
+            };
+            let _ = add_server.send_response(req_id, response);
+        }
+
+        // State, bubbles and markers.
+        if now >= 0.0 {
+            for uav in 0..n {
+                let state = core.state_of(uav, now, &positions);
+                let target = core.active_move(uav).map(|m| m.target);
+                let msg =
+                    state_message(&grid, uav, now, &positions[uav], &state, space.index(&state), target);
+                let due = match &last_state[uav] {
+                    None => true,
+                    Some((t, last)) => {
+                        let changed = last.waypoint != msg.waypoint
+                            || last.time_rewards != msg.time_rewards
+                            || last.direction != msg.direction
+                            || last.moving != msg.moving
+                            || last.target != msg.target;
+                        (changed && *t < now) || now - t + 1e-9 >= state_period
+                    }
+                };
+                if due {
+                    let _ = state_pubs[uav].publish(msg.clone());
+                    last_state[uav] = Some((now, msg));
+                }
+            }
+            if bubbles_dirty || now + 1e-9 >= next_bubbles {
+                let _ = bubbles_pub.publish(bubbles_msg(&core, now));
+                bubbles_dirty = false;
+                if now + 1e-9 >= next_bubbles {
+                    next_bubbles = now + 1.0;
+                }
+            }
+            if now + 1e-9 >= next_markers {
+                let _ = markers_pub.publish(markers(&core, &positions, now));
+                next_markers = now + 0.1;
+            }
+        }
+        if idle && tick.is_none() {
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+}
+
+/// Ends a UAV's goal with `status` and `result`, answering any result
+/// requests already waiting.
+#[allow(clippy::too_many_arguments)]
+fn complete(
+    grid: &perpetua_world::Grid,
+    space: &StateSpace,
+    uav: usize,
+    t: f64,
+    positions: &[Point3<f64>],
+    current: &mut Option<Goal>,
+    done: &mut VecDeque<Goal>,
+    server: &MoveServer,
+    status: GoalStatusEnum,
+    result: &MoveResult,
+) {
+    let Some(mut g) = current.take() else { return };
+    let message = match result.end {
+        MoveEnd::Reached | MoveEnd::TimedOut => result.message.clone(),
+        MoveEnd::Canceled => "canceled".to_owned(),
+    };
+    let target: Option<Cell> = None;
+    let msg = Move_Result {
+        success: result.success(),
+        message,
+        reward: result.reward,
+        state: state_message(
+            grid,
+            uav,
+            t,
+            &positions[uav],
+            &result.state,
+            space.index(&result.state),
+            target,
+        ),
+    };
+    for req in g.result_requests.drain(..) {
+        let _ =
+            server.send_result(req, ros2_client::action::GetResultResponse { status, result: msg.clone() });
+    }
+    g.status = status;
+    g.result = Some(msg);
+    // Keep the last few results for late result requests.
+    if done.len() >= 16 {
+        done.pop_front();
+    }
+    done.push_back(g);
+}
+
+fn markers(core: &ActionServer, positions: &[Point3<f64>], t: f64) -> MarkerArray {
+    let sphere = |ns: &str, id: i32, p: &Point3<f64>, d: f64, color: ColorRGBA| Marker {
+        header: header(t),
+        ns: ns.into(),
+        id,
+        r#type: Marker::SPHERE,
+        action: Marker::ADD,
+        pose: perpetua_msgs::geometry_msgs::msg::Pose {
+            position: point(p),
+            orientation: perpetua_msgs::geometry_msgs::msg::Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
+        },
+        scale: Vector3 { x: d, y: d, z: d },
+        color,
+        frame_locked: false,
+        ..Default::default()
+    };
+    let mut markers: Vec<Marker> = positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| sphere("uavs", i as i32, p, 0.25, ColorRGBA { r: 0.1, g: 0.3, b: 0.9, a: 1.0 }))
+        .collect();
+    for (i, b) in core.world().bubbles().iter().enumerate() {
+        let alpha = if b.available { 0.6 } else { 0.08 };
+        markers.push(sphere(
+            "bubbles",
+            i as i32,
+            &b.position,
+            0.4,
+            ColorRGBA { r: 0.95, g: 0.6, b: 0.1, a: alpha },
+        ));
+    }
+    MarkerArray { markers }
+}

@@ -1,0 +1,271 @@
+//! The `uav_controller` node: one UAV's agent (perpetua-agent's
+//! `Controller`) over DDS. It reads every UAV's state (`uav_N`), sends its
+//! UAV's moves as goals of the `uav_N/move` action, learns from each
+//! result (the reward credited and the state reached) and publishes its
+//! learning telemetry once per decision.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail};
+use perpetua_agent::{Algorithm, Controller, Decision};
+use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_Result};
+use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, UavState as UavStateMsg};
+use perpetua_msgs::ros2::{action_type_name, message_type_name};
+use perpetua_msgs::rosgraph_msgs::msg::Clock;
+use perpetua_world::{OtherUav, StateSpace, UavState};
+use ros2_client::action::{ActionClientQosPolicies, GoalId};
+use ros2_client::log::LogLevel;
+use ros2_client::{ParameterValue as P, RmwRequestId};
+
+use crate::graph::{
+    header, latched_qos, point3, seconds, state_of_message, state_topic, stream_qos, uav_topic, EVENT_DEPTH,
+};
+use crate::runtime::{ParamSpec, RosNode};
+use crate::{config_params, load_config, service_mapping};
+
+/// The parameters of a controller.
+pub fn params() -> Vec<ParamSpec> {
+    let mut p = config_params();
+    p.extend([
+        ParamSpec::new("uav_id", P::Integer(0), "the UAV this controller flies"),
+        ParamSpec::new("uavs", P::Integer(2), "number of UAVs"),
+        ParamSpec::new("algorithm", P::String("q_htn".into()), "q, q_htn, random or htn_only"),
+        ParamSpec::new("seed", P::Integer(1), "seeds this agent's random stream"),
+        ParamSpec::new(
+            "service_mapping",
+            P::String("enhanced".into()),
+            "enhanced (Fast DDS, Jazzy's default) or cyclone",
+        ),
+    ]);
+    p
+}
+
+type MoveClient = ros2_client::action::ActionClient<Move_Goal, Move_Result, Move_Feedback>;
+
+enum Phase {
+    /// Waiting for this UAV's state before the first decision.
+    Start,
+    /// The goal was sent; waiting for it to be accepted.
+    Sent { request: RmwRequestId, goal: GoalId, decision: Decision, state_index: u64, at: Instant },
+    /// Accepted; waiting for the result.
+    Running { request: RmwRequestId, at: Instant },
+    /// Rejected: decide again after a pause.
+    Retry { at: Instant },
+}
+
+/// Runs the controller until it is stopped.
+pub fn run(args: Vec<String>) -> anyhow::Result<()> {
+    let mut ros = RosNode::start("uav_controller", &params(), args)?;
+    let config = load_config(&ros)?;
+    let n = usize::try_from(ros.i64("uavs"))
+        .ok()
+        .filter(|&n| n >= 1)
+        .ok_or_else(|| anyhow!("parameter 'uavs' must be at least 1"))?;
+    let uav = usize::try_from(ros.i64("uav_id")).ok().filter(|&u| u < n).ok_or_else(|| {
+        anyhow!("parameter 'uav_id' is {}; it must be from 0 to {}", ros.i64("uav_id"), n - 1)
+    })?;
+    let algorithm =
+        Algorithm::from_name(&ros.string("algorithm")).map_err(|e| anyhow!("parameter 'algorithm': {e}"))?;
+    let mapping = service_mapping(&ros.string("service_mapping"))?;
+    let grid = config.world.grid.clone();
+    let bubbles = config.world.bubbles.len();
+    let space = StateSpace::new(&grid, bubbles).expect("checked by the config loader");
+    let mut controller = Controller::new(uav, algorithm, config.agent, &config.world, ros.i64("seed") as u64);
+
+    let node = &mut ros.node;
+    let names = &ros.names;
+    let mut state_subs = Vec::new();
+    for j in 0..n {
+        let t = node.create_topic(
+            &names.name(&state_topic(j))?,
+            message_type_name::<UavStateMsg>(),
+            &latched_qos(1),
+        )?;
+        state_subs.push(node.create_subscription::<UavStateMsg>(&t, None)?);
+    }
+    let t = node.create_topic(&names.name("clock")?, message_type_name::<Clock>(), &stream_qos(10))?;
+    let clock_sub = node.create_subscription::<Clock>(&t, None)?;
+    let t = node.create_topic(
+        &names.name(&uav_topic(uav, "telemetry"))?,
+        message_type_name::<LearningTelemetry>(),
+        &latched_qos(EVENT_DEPTH),
+    )?;
+    let telemetry_pub = node.create_publisher::<LearningTelemetry>(&t, None)?;
+    let service_qos = stream_qos(10);
+    let client: MoveClient = node.create_action_client(
+        mapping,
+        &names.name(&uav_topic(uav, "move"))?,
+        &action_type_name::<Move>(),
+        ActionClientQosPolicies {
+            goal_service: service_qos.clone(),
+            result_service: service_qos.clone(),
+            cancel_service: service_qos,
+            feedback_subscription: stream_qos(1),
+            status_subscription: latched_qos(1),
+        },
+    )?;
+    ros.log(LogLevel::Info, &format!("UAV {uav}, algorithm {algorithm}"));
+
+    let mut states: Vec<Option<UavStateMsg>> = vec![None; n];
+    let mut sim_now = 0.0;
+    let mut phase = Phase::Start;
+    loop {
+        let mut idle = true;
+        for (j, sub) in state_subs.iter().enumerate() {
+            loop {
+                match sub.take() {
+                    Ok(Some((m, _))) => {
+                        idle = false;
+                        match state_of_message(&grid, bubbles, &m) {
+                            Ok(_) => states[j] = Some(m),
+                            Err(why) => ros
+                                .log(LogLevel::Warn, &format!("dropped a malformed state of UAV {j}: {why}")),
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        ros.log(LogLevel::Warn, &format!("dropped a malformed state of UAV {j}: {e:?}"));
+                        break;
+                    }
+                }
+            }
+        }
+        while let Ok(Some((c, _))) = clock_sub.take() {
+            sim_now = seconds(&c.clock);
+        }
+        let others = |states: &[Option<UavStateMsg>]| -> Vec<OtherUav> {
+            states
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != uav)
+                .filter_map(|(j, m)| {
+                    let m = m.as_ref()?;
+                    Some(OtherUav {
+                        uav: j,
+                        waypoint: grid.cell_at(&point3(&m.waypoint))?,
+                        target: if m.moving { grid.cell_at(&point3(&m.target)) } else { None },
+                    })
+                })
+                .collect()
+        };
+        let send = |controller: &mut Controller, state: &UavState, t: f64, states: &[Option<UavStateMsg>]| {
+            let decision = controller.decide(t, state, &others(states));
+            let goal = Move_Goal { r#move: decision.mv.name().to_owned(), ..Default::default() };
+            (decision, client.send_goal(goal))
+        };
+        let mut next: Option<(UavState, f64)> = None;
+        match &phase {
+            Phase::Start | Phase::Retry { .. } => {
+                let ready = match &phase {
+                    Phase::Retry { at } => at.elapsed() > Duration::from_millis(100),
+                    _ => true,
+                };
+                if let (true, Some(m)) = (ready, &states[uav]) {
+                    if !m.moving {
+                        let state = state_of_message(&grid, bubbles, m).expect("checked on receipt");
+                        next = Some((state, seconds(&m.header.stamp).max(sim_now)));
+                    }
+                }
+            }
+            Phase::Sent { request, goal, decision, state_index, at } => match client
+                .receive_goal_response(*request)
+            {
+                Ok(Some(response)) if response.accepted => {
+                    idle = false;
+                    let request =
+                        client.request_result(*goal).map_err(|e| anyhow!("requesting a result: {e:?}"))?;
+                    publish_telemetry(
+                        &telemetry_pub,
+                        &controller,
+                        uav,
+                        algorithm,
+                        decision,
+                        sim_now,
+                        *state_index,
+                    );
+                    phase = Phase::Running { request, at: Instant::now() };
+                }
+                Ok(Some(_)) => {
+                    // The action server logged why to /rosout; decide again.
+                    phase = Phase::Retry { at: Instant::now() };
+                    controller.abandon();
+                }
+                Ok(None) if at.elapsed() > Duration::from_secs(2) => {
+                    ros.log(LogLevel::Warn, "no answer to a move goal in 2 s; sending it again");
+                    phase = Phase::Retry { at: Instant::now() };
+                    controller.abandon();
+                }
+                Ok(None) => {}
+                Err(e) => bail!("reading a goal response: {e:?}"),
+            },
+            Phase::Running { request, at } => match client.receive_result(*request) {
+                Ok(Some((_status, result))) => {
+                    idle = false;
+                    match state_of_message(&grid, bubbles, &result.state) {
+                        Ok(reached) => {
+                            controller.learn(result.reward, &reached);
+                            next = Some((reached, seconds(&result.state.header.stamp)));
+                        }
+                        Err(why) => {
+                            ros.log(LogLevel::Warn, &format!("dropped a malformed move result: {why}"));
+                            phase = Phase::Retry { at: Instant::now() };
+                        }
+                    }
+                }
+                Ok(None) if at.elapsed() > Duration::from_secs(60) => {
+                    bail!("no result for a move in 60 s of wall time; is the action server running?")
+                }
+                Ok(None) => {}
+                Err(e) => bail!("reading a move result: {e:?}"),
+            },
+        }
+        if let Some((state, t)) = next {
+            let (decision, sent) = send(&mut controller, &state, t, &states);
+            match sent {
+                Ok((request, goal)) => {
+                    phase = Phase::Sent {
+                        request,
+                        goal,
+                        decision,
+                        state_index: space.index(&state),
+                        at: Instant::now(),
+                    }
+                }
+                Err(e) => bail!("sending a move goal: {e:?}"),
+            }
+            idle = false;
+        }
+        if idle {
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn publish_telemetry(
+    publisher: &ros2_client::Publisher<LearningTelemetry>,
+    controller: &Controller,
+    uav: usize,
+    algorithm: Algorithm,
+    decision: &Decision,
+    t: f64,
+    state_index: u64,
+) {
+    let tel = controller.telemetry();
+    let msg = LearningTelemetry {
+        header: header(t),
+        uav_id: uav as u32,
+        algorithm: algorithm.name().into(),
+        eps: decision.eps,
+        action: decision.mv.name().into(),
+        source: decision.source.name().into(),
+        no_plan: decision.no_plan,
+        state_index,
+        reward: tel.reward,
+        cumulative_reward: tel.cumulative_reward,
+        pops: tel.rewards as u32,
+        states_visited: tel.states_visited as u32,
+        decisions: tel.decisions,
+    };
+    let _ = publisher.publish(msg);
+}

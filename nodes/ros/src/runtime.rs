@@ -1,0 +1,310 @@
+//! A ROS 2 node as ROS 2 users expect it: name and namespace (with
+//! `__node`/`__ns`), typed parameters declared at start from defaults,
+//! `--params-file` and `-p` (unknown or ill-typed ones refused by name),
+//! settable through the parameter services with the same checks,
+//! remapping, ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, logging to
+//! /rosout and stderr, and the spinner running on a thread of its own.
+
+use std::collections::BTreeMap;
+use std::net::Ipv4Addr;
+use std::sync::Arc;
+
+use anyhow::{anyhow, bail, Context as _};
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::log::LogLevel;
+use ros2_client::{Context, Name, Node, NodeName, NodeOptions, ParameterValue};
+
+use crate::ros_args::{self, RosArgs};
+
+/// A parameter a node declares.
+#[derive(Debug, Clone)]
+pub struct ParamSpec {
+    /// Its name.
+    pub name: &'static str,
+    /// Its default, which fixes its type.
+    pub default: ParameterValue,
+    /// What it is for.
+    pub description: &'static str,
+}
+
+impl ParamSpec {
+    /// A parameter.
+    pub fn new(name: &'static str, default: ParameterValue, description: &'static str) -> Self {
+        Self { name, default, description }
+    }
+}
+
+/// The type of a value, as ROS 2 names it.
+pub fn type_name(v: &ParameterValue) -> &'static str {
+    match v {
+        ParameterValue::NotSet => "not set",
+        ParameterValue::Boolean(_) => "bool",
+        ParameterValue::Integer(_) => "integer",
+        ParameterValue::Double(_) => "double",
+        ParameterValue::String(_) => "string",
+        ParameterValue::ByteArray(_) => "byte_array",
+        ParameterValue::BooleanArray(_) => "bool_array",
+        ParameterValue::IntegerArray(_) => "integer_array",
+        ParameterValue::DoubleArray(_) => "double_array",
+        ParameterValue::StringArray(_) => "string_array",
+    }
+}
+
+/// `value` as the declared type of `declared`, if it is that type (an
+/// integer is accepted for a double, an empty array for any array).
+pub fn coerce(declared: &ParameterValue, value: &ParameterValue) -> Option<ParameterValue> {
+    use ParameterValue as P;
+    match (declared, value) {
+        (P::Double(_), P::Integer(i)) => Some(P::Double(*i as f64)),
+        (P::DoubleArray(_), P::IntegerArray(a)) => {
+            Some(P::DoubleArray(a.iter().map(|&i| i as f64).collect()))
+        }
+        (P::IntegerArray(_), P::DoubleArray(a)) if a.is_empty() => Some(P::IntegerArray(vec![])),
+        (P::StringArray(_), P::DoubleArray(a)) if a.is_empty() => Some(P::StringArray(vec![])),
+        (P::BooleanArray(_), P::DoubleArray(a)) if a.is_empty() => Some(P::BooleanArray(vec![])),
+        (d, v) if std::mem::discriminant(d) == std::mem::discriminant(v) => Some(v.clone()),
+        _ => None,
+    }
+}
+
+/// How far DDS discovery reaches (ROS_AUTOMATIC_DISCOVERY_RANGE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DiscoveryRange {
+    /// This host only, over loopback (perpetua's default).
+    Localhost,
+    /// Every interface.
+    Subnet,
+}
+
+impl DiscoveryRange {
+    /// From the environment; LOCALHOST when unset.
+    pub fn from_env() -> anyhow::Result<Self> {
+        match std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() {
+            Err(_) | Ok("") | Ok("LOCALHOST") | Ok("SYSTEM_DEFAULT") => Ok(Self::Localhost),
+            Ok("SUBNET") => Ok(Self::Subnet),
+            Ok("OFF") => bail!("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF is not supported; use LOCALHOST or SUBNET"),
+            Ok(other) => bail!("ROS_AUTOMATIC_DISCOVERY_RANGE={other} is not one of LOCALHOST, SUBNET, OFF"),
+        }
+    }
+}
+
+/// ROS_DOMAIN_ID, 0 when unset.
+pub fn domain_id_from_env() -> anyhow::Result<u16> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(s) if s.trim().is_empty() => Ok(0),
+        Ok(s) => {
+            let id: u16 =
+                s.trim().parse().map_err(|_| anyhow!("ROS_DOMAIN_ID={s} is not a number from 0 to 232"))?;
+            if id > 232 {
+                bail!("ROS_DOMAIN_ID={id} is out of range; ROS 2 allows 0 to 232");
+            }
+            Ok(id)
+        }
+    }
+}
+
+/// A DDS context on the environment's domain, bound to loopback unless
+/// the discovery range is SUBNET.
+pub fn context() -> anyhow::Result<Context> {
+    let domain = domain_id_from_env()?;
+    let builder = DomainParticipantBuilder::new(domain);
+    let builder = match DiscoveryRange::from_env()? {
+        DiscoveryRange::Localhost => builder.with_only_networks([Ipv4Addr::LOCALHOST]),
+        DiscoveryRange::Subnet => builder,
+    };
+    let dp = builder.build().context("creating the DDS participant")?;
+    Context::from_domain_participant(dp).context("creating the ROS 2 context")
+}
+
+/// Resolves relative names into the node's namespace and applies remaps.
+#[derive(Debug, Clone)]
+pub struct Names {
+    namespace: String,
+    remaps: Vec<(String, String)>,
+}
+
+impl Names {
+    /// Names in `namespace` with `remaps` (from -> to).
+    pub fn new(namespace: &str, remaps: &[(String, String)]) -> Self {
+        let namespace =
+            if namespace.starts_with('/') { namespace.to_owned() } else { format!("/{namespace}") };
+        let mut n = Self { namespace, remaps: Vec::new() };
+        n.remaps = remaps.iter().map(|(a, b)| (n.absolute(a), n.absolute(b))).collect();
+        n
+    }
+
+    fn absolute(&self, name: &str) -> String {
+        if name.starts_with('/') {
+            name.to_owned()
+        } else if self.namespace == "/" {
+            format!("/{name}")
+        } else {
+            format!("{}/{name}", self.namespace)
+        }
+    }
+
+    /// The fully qualified name after remapping.
+    pub fn resolve(&self, name: &str) -> String {
+        let full = self.absolute(name);
+        self.remaps.iter().find(|(from, _)| *from == full).map_or(full, |(_, to)| to.clone())
+    }
+
+    /// As a ros2-client name.
+    pub fn name(&self, name: &str) -> anyhow::Result<Name> {
+        let full = self.resolve(name);
+        Name::parse(&full).map_err(|e| anyhow!("'{full}' is not a valid ROS 2 name: {e:?}"))
+    }
+
+    /// The namespace.
+    pub fn namespace(&self) -> &str {
+        &self.namespace
+    }
+}
+
+/// A started node: the ros2-client node, its names and its parameters.
+pub struct RosNode {
+    /// The ros2-client node (its spinner runs on a thread of its own).
+    pub node: Node,
+    /// Name resolution.
+    pub names: Names,
+    /// The node's fully qualified name.
+    pub fqn: String,
+    declared: Arc<BTreeMap<String, ParameterValue>>,
+}
+
+impl RosNode {
+    /// Starts a node named `default_name` (unless `__node` says otherwise)
+    /// declaring `params`, from the program's arguments.
+    pub fn start(default_name: &str, params: &[ParamSpec], args: Vec<String>) -> anyhow::Result<Self> {
+        let args: RosArgs = ros_args::parse(args).map_err(|e| anyhow!(e))?;
+        if let Some(unexpected) = args.other.first() {
+            bail!("unexpected argument '{unexpected}'; node options go after --ros-args (e.g. --ros-args -p name:=value)");
+        }
+        let name = args.node_name.clone().unwrap_or_else(|| default_name.to_owned());
+        let names = Names::new(args.namespace.as_deref().unwrap_or("/"), &args.remaps);
+        let fqn = if names.namespace() == "/" {
+            format!("/{name}")
+        } else {
+            format!("{}/{name}", names.namespace())
+        };
+
+        let mut values: BTreeMap<String, ParameterValue> =
+            params.iter().map(|p| (p.name.to_owned(), p.default.clone())).collect();
+        let mut overrides = Vec::new();
+        for f in &args.params_files {
+            overrides.extend(ros_args::params_file(f, &fqn).map_err(|e| anyhow!(e))?);
+        }
+        overrides.extend(args.params.iter().cloned());
+        for (k, v) in overrides {
+            if k == "use_sim_time" {
+                // Every perpetua node runs on sim time from /clock.
+                continue;
+            }
+            let Some(declared) = values.get(&k) else {
+                let known: Vec<&str> = params.iter().map(|p| p.name).collect();
+                bail!("unknown parameter '{k}' for node {fqn}; declared: {}", known.join(", "));
+            };
+            let v = coerce(declared, &v).ok_or_else(|| {
+                anyhow!(
+                    "parameter '{k}' is of type {}, not {} (given {v:?})",
+                    type_name(declared),
+                    type_name(&v)
+                )
+            })?;
+            values.insert(k, v);
+        }
+        let declared = Arc::new(values);
+        let mut options = NodeOptions::new().enable_rosout(true);
+        for (k, v) in declared.iter() {
+            options = options.declare_parameter(k, v.clone());
+        }
+        let types = declared.clone();
+        options =
+            options.parameter_validator(Box::new(move |name: &str, value: &ParameterValue| {
+                match types.get(name) {
+                    None => Err(format!("parameter '{name}' is not declared")),
+                    Some(d) if coerce(d, value).is_none() => Err(format!(
+                        "parameter '{name}' is of type {}, not {}",
+                        type_name(d),
+                        type_name(value)
+                    )),
+                    Some(_) => Ok(()),
+                }
+            }));
+        let node_name =
+            NodeName::new(names.namespace(), &name).map_err(|e| anyhow!("bad node name '{name}': {e:?}"))?;
+        let mut node = context()?.new_node(node_name, options).context("creating the node")?;
+        let spinner = node.spinner().context("starting the spinner")?;
+        std::thread::Builder::new()
+            .name("ros2-spinner".into())
+            .spawn(move || {
+                if let Err(e) = smol::block_on(spinner.spin()) {
+                    eprintln!("spinner stopped: {e:?}");
+                }
+            })
+            .context("spawning the spinner thread")?;
+        Ok(Self { node, names, fqn, declared })
+    }
+
+    /// A parameter's current value (as set at start or through the
+    /// parameter services), in its declared type.
+    pub fn param(&self, name: &str) -> ParameterValue {
+        let declared = self.declared.get(name).unwrap_or_else(|| panic!("parameter {name} is declared"));
+        self.node.get_parameter(name).and_then(|v| coerce(declared, &v)).unwrap_or_else(|| declared.clone())
+    }
+
+    /// A double parameter.
+    pub fn f64(&self, name: &str) -> f64 {
+        match self.param(name) {
+            ParameterValue::Double(d) => d,
+            other => panic!("{name} is {other:?}"),
+        }
+    }
+
+    /// An integer parameter.
+    pub fn i64(&self, name: &str) -> i64 {
+        match self.param(name) {
+            ParameterValue::Integer(i) => i,
+            other => panic!("{name} is {other:?}"),
+        }
+    }
+
+    /// A string parameter.
+    pub fn string(&self, name: &str) -> String {
+        match self.param(name) {
+            ParameterValue::String(s) => s,
+            other => panic!("{name} is {other:?}"),
+        }
+    }
+
+    /// A string-array parameter.
+    pub fn strings(&self, name: &str) -> Vec<String> {
+        match self.param(name) {
+            ParameterValue::StringArray(s) => s,
+            other => panic!("{name} is {other:?}"),
+        }
+    }
+
+    /// A double-array parameter.
+    pub fn f64s(&self, name: &str) -> Vec<f64> {
+        match self.param(name) {
+            ParameterValue::DoubleArray(s) => s,
+            other => panic!("{name} is {other:?}"),
+        }
+    }
+
+    /// An integer-array parameter.
+    pub fn i64s(&self, name: &str) -> Vec<i64> {
+        match self.param(name) {
+            ParameterValue::IntegerArray(s) => s,
+            other => panic!("{name} is {other:?}"),
+        }
+    }
+
+    /// Logs to /rosout and to stderr.
+    pub fn log(&self, level: LogLevel, message: &str) {
+        ros2_client::rosout!(self.node, level, "{}", message);
+        eprintln!("[{level:?}] [{}]: {message}", self.fqn);
+    }
+}
