@@ -25,8 +25,11 @@ pub(crate) struct LaunchArgs {
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
     /// Real-time factor of the physics: simulated seconds per wall second (0: as fast as possible).
-    #[arg(long, value_name = "X", default_value_t = 1.0)]
+    #[arg(long, value_name = "X", default_value_t = 1.0, conflicts_with = "lockstep")]
     rtf: f64,
+    /// Lockstep: the physics steps only when the action server has handled the last tick (as fast as the graph can).
+    #[arg(long)]
+    lockstep: bool,
     /// Experiment seed (default: the configuration's); the nodes' streams derive from it as the experiment's do.
     #[arg(long)]
     seed: Option<u64>,
@@ -51,12 +54,12 @@ fn yaml_list<T: std::fmt::Display>(items: &[T]) -> String {
     format!("[{}]", items.join(", "))
 }
 
-struct Running {
+pub(crate) struct Running {
     name: String,
     child: Child,
 }
 
-fn stop_all(nodes: &mut [Running]) {
+pub(crate) fn stop_all(nodes: &mut [Running]) {
     for n in nodes.iter_mut() {
         if let Ok(None) = n.child.try_wait() {
             // SIGINT, as ros2 launch sends, then SIGKILL after a grace period.
@@ -85,6 +88,172 @@ fn describe(status: ExitStatus) -> String {
     }
 }
 
+/// How the physics is paced.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Pacing {
+    /// At a real-time factor (0: as fast as possible).
+    RealTime(f64),
+    /// In lockstep with the action server.
+    Lockstep,
+}
+
+/// What one episode's nodes need.
+pub(crate) struct Episode<'a> {
+    pub(crate) config: &'a perpetua_engine::Config,
+    /// The world file's absolute path, or empty for the embedded defaults.
+    pub(crate) world_file: String,
+    /// The configuration overrides, passed on to every node.
+    pub(crate) sets: Vec<String>,
+    pub(crate) algorithm: Algorithm,
+    pub(crate) starts: &'a [perpetua_world::Cell],
+    pub(crate) pacing: Pacing,
+    pub(crate) service_mapping: String,
+}
+
+/// The node programs of an episode with their arguments, in start order:
+/// the action server, the controllers, then the physics, so that the first
+/// ticks meet matched readers.
+pub(crate) fn node_commands(e: &Episode) -> Vec<(String, String, Vec<String>)> {
+    let config = e.config;
+    let grid = &config.world.grid;
+    let n = e.starts.len();
+    let seed = |c| stream_seed(config.seed, e.algorithm, grid, e.starts, c) as i64;
+    let common = |name: &str| -> Vec<String> {
+        vec![
+            "--ros-args".into(),
+            "-r".into(),
+            format!("__node:={name}"),
+            "-p".into(),
+            format!("world_file:='{}'", e.world_file),
+            "-p".into(),
+            format!("set:={}", yaml_strings(&e.sets)),
+        ]
+    };
+    let lockstep = matches!(e.pacing, Pacing::Lockstep);
+    let rtf = match e.pacing {
+        Pacing::RealTime(x) => x,
+        Pacing::Lockstep => 0.0,
+    };
+    let mut out = Vec::new();
+    let mut server = common("action_server");
+    server.extend([
+        "-p".into(),
+        format!("uavs:={n}"),
+        "-p".into(),
+        format!("service_mapping:={}", e.service_mapping),
+        "-p".into(),
+        format!("lockstep:={lockstep}"),
+    ]);
+    out.push(("action_server".to_owned(), "action_server".to_owned(), server));
+    for uav in 0..n {
+        let name = format!("uav_controller_{uav}");
+        let mut c = common(&name);
+        c.extend([
+            "-p".into(),
+            format!("uav_id:={uav}"),
+            "-p".into(),
+            format!("uavs:={n}"),
+            "-p".into(),
+            format!("algorithm:={}", e.algorithm),
+            "-p".into(),
+            format!("seed:={}", seed(Component::Agent(uav))),
+            "-p".into(),
+            format!("service_mapping:={}", e.service_mapping),
+        ]);
+        out.push((name, "uav_controller".to_owned(), c));
+    }
+    let flat: Vec<String> = e
+        .starts
+        .iter()
+        .flat_map(|&c| grid.position(c).iter().map(|v| format!("{v:?}")).collect::<Vec<_>>())
+        .collect();
+    let mut physics = common("physics");
+    physics.extend([
+        "-p".into(),
+        format!("starts:={}", yaml_list(&flat)),
+        "-p".into(),
+        format!(
+            "noise_seeds:={}",
+            yaml_list(&(0..n).map(|u| seed(Component::Physics(u))).collect::<Vec<_>>())
+        ),
+        "-p".into(),
+        format!("real_time_factor:={rtf:?}"),
+        "-p".into(),
+        format!("duration_s:={:?}", config.duration_s),
+        "-p".into(),
+        format!("lockstep:={lockstep}"),
+    ]);
+    out.push(("physics".to_owned(), "physics".to_owned(), physics));
+    out
+}
+
+/// Starts the node programs, with `domain` as ROS_DOMAIN_ID if given.
+pub(crate) fn spawn(
+    commands: &[(String, String, Vec<String>)],
+    domain: Option<u16>,
+    quiet: bool,
+) -> anyhow::Result<Vec<Running>> {
+    let exe: PathBuf = std::env::current_exe().context("finding the perpetua executable")?;
+    let mut nodes = Vec::new();
+    for (name, program, args) in commands {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("node").arg(program).args(args);
+        if let Some(d) = domain {
+            cmd.env("ROS_DOMAIN_ID", d.to_string());
+        }
+        if quiet {
+            cmd.stderr(std::process::Stdio::null());
+        }
+        let child = cmd.spawn().with_context(|| format!("starting node {name}"))?;
+        nodes.push(Running { name: name.clone(), child });
+    }
+    Ok(nodes)
+}
+
+/// Waits until the physics ends its episode (`Ok`), a node dies (`Err`
+/// naming it), or `stop` is set; `tick` runs every few milliseconds.
+pub(crate) fn supervise(
+    nodes: &mut [Running],
+    stop: &AtomicBool,
+    mut tick: impl FnMut(),
+) -> anyhow::Result<bool> {
+    loop {
+        if stop.load(Ordering::SeqCst) {
+            return Ok(false);
+        }
+        tick();
+        for n in nodes.iter_mut() {
+            if let Some(status) = n.child.try_wait()? {
+                if n.name == "physics" && status.success() {
+                    return Ok(true);
+                }
+                return Err(anyhow!("node {} died with {}", n.name, describe(status)));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Sets a flag on Ctrl-C (SIGINT) and SIGTERM.
+pub(crate) fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .context("installing the Ctrl-C handler")?;
+    Ok(stop)
+}
+
+/// The world file as an absolute path for the nodes.
+pub(crate) fn world_file_arg(config: &ConfigArgs) -> anyhow::Result<String> {
+    Ok(match &config.world {
+        Some(p) => std::fs::canonicalize(p)
+            .with_context(|| format!("world file {}", p.display()))?
+            .display()
+            .to_string(),
+        None => String::new(),
+    })
+}
+
 pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     let mut extra = Vec::new();
     if let Some(seed) = args.seed {
@@ -108,124 +277,37 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
             sets.len() - 1
         )
     })?;
-    let grid = &config.world.grid;
-    let n = starts.len();
-    let seed = |c| stream_seed(config.seed, algorithm, grid, starts, c) as i64;
-    let world_file = match &args.config.world {
-        Some(p) => std::fs::canonicalize(p)
-            .with_context(|| format!("world file {}", p.display()))?
-            .display()
-            .to_string(),
-        None => String::new(),
+    let pacing = if args.lockstep { Pacing::Lockstep } else { Pacing::RealTime(args.rtf) };
+    let episode = Episode {
+        config: &config,
+        world_file: world_file_arg(&args.config)?,
+        sets: [args.config.set.clone(), extra].concat(),
+        algorithm,
+        starts,
+        pacing,
+        service_mapping: args.service_mapping.clone(),
     };
-    let common = |name: &str| -> Vec<String> {
-        vec![
-            "--ros-args".into(),
-            "-r".into(),
-            format!("__node:={name}"),
-            "-p".into(),
-            format!("world_file:='{world_file}'"),
-            "-p".into(),
-            format!("set:={}", yaml_strings(&[args.config.set.clone(), extra.clone()].concat())),
-        ]
-    };
-    let flat_starts: Vec<f64> =
-        starts.iter().flat_map(|&c| grid.position(c).iter().copied().collect::<Vec<_>>()).collect();
-    let mut specs: Vec<(String, Vec<String>)> = Vec::new();
-    let mut physics = common("physics");
-    physics.extend([
-        "-p".into(),
-        format!("starts:={}", yaml_list(&flat_starts.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>())),
-        "-p".into(),
-        format!(
-            "noise_seeds:={}",
-            yaml_list(&(0..n).map(|u| seed(Component::Physics(u))).collect::<Vec<_>>())
-        ),
-        "-p".into(),
-        format!("real_time_factor:={:?}", args.rtf),
-        "-p".into(),
-        format!("duration_s:={:?}", config.duration_s),
-    ]);
-    specs.push(("physics".into(), physics));
-    let mut server = common("action_server");
-    server.extend([
-        "-p".into(),
-        format!("uavs:={n}"),
-        "-p".into(),
-        format!("service_mapping:={}", args.service_mapping),
-    ]);
-    specs.push(("action_server".into(), server));
-    for uav in 0..n {
-        let name = format!("uav_controller_{uav}");
-        let mut c = common(&name);
-        c.extend([
-            "-p".into(),
-            format!("uav_id:={uav}"),
-            "-p".into(),
-            format!("uavs:={n}"),
-            "-p".into(),
-            format!("algorithm:={algorithm}"),
-            "-p".into(),
-            format!("seed:={}", seed(Component::Agent(uav))),
-            "-p".into(),
-            format!("service_mapping:={}", args.service_mapping),
-        ]);
-        specs.push(("uav_controller".into(), c));
-    }
-
-    let exe: PathBuf = std::env::current_exe().context("finding the perpetua executable")?;
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
-            .context("installing the Ctrl-C handler")?;
-    }
+    let stop = stop_flag()?;
     eprintln!(
-        "perpetua launch: {n} UAVs, {algorithm}, {} s at real-time factor {}, ROS_DOMAIN_ID={}",
+        "perpetua launch: {} UAVs, {algorithm}, {} s {}, ROS_DOMAIN_ID={}",
+        starts.len(),
         config.duration_s,
-        args.rtf,
+        match pacing {
+            Pacing::Lockstep => "in lockstep".to_owned(),
+            Pacing::RealTime(x) => format!("at real-time factor {x}"),
+        },
         std::env::var("ROS_DOMAIN_ID").unwrap_or_else(|_| "0".into())
     );
-    let mut nodes: Vec<Running> = Vec::new();
-    // Servers before clients, physics last, so that the first ticks meet
-    // matched readers.
-    let order = [1usize].into_iter().chain(2..specs.len()).chain([0]);
-    for i in order {
-        let (program, node_args) = &specs[i];
-        let name = node_args[2].trim_start_matches("__node:=").to_owned();
-        let child = Command::new(&exe)
-            .arg("node")
-            .arg(program)
-            .args(node_args)
-            .spawn()
-            .with_context(|| format!("starting node {name}"))?;
-        nodes.push(Running { name, child });
-    }
     let started = Instant::now();
-    let outcome = loop {
-        if stop.load(Ordering::SeqCst) {
-            break Ok("stopped by Ctrl-C".to_owned());
-        }
-        let mut ended = None;
-        for n in nodes.iter_mut() {
-            if let Some(status) = n.child.try_wait()? {
-                ended = Some((n.name.clone(), status));
-                break;
-            }
-        }
-        match ended {
-            Some((name, status)) if name == "physics" && status.success() => {
-                break Ok(format!(
-                    "episode complete after {:.1} s of wall time",
-                    started.elapsed().as_secs_f64()
-                ))
-            }
-            Some((name, status)) => break Err(anyhow!("node {name} died with {}", describe(status))),
-            None => std::thread::sleep(Duration::from_millis(50)),
-        }
-    };
+    let mut nodes = spawn(&node_commands(&episode), None, false)?;
+    let outcome = supervise(&mut nodes, &stop, || {});
     stop_all(&mut nodes);
-    let message = outcome?;
-    eprintln!("perpetua launch: {message}");
+    match outcome? {
+        true => eprintln!(
+            "perpetua launch: episode complete after {:.1} s of wall time",
+            started.elapsed().as_secs_f64()
+        ),
+        false => eprintln!("perpetua launch: stopped by Ctrl-C"),
+    }
     Ok(())
 }

@@ -11,6 +11,7 @@ use perpetua_agent::Algorithm;
 use perpetua_engine::{episode_specs, run_episodes, summarize, Config};
 
 mod bench;
+mod dds_engine;
 mod figures;
 mod launch;
 mod report;
@@ -70,6 +71,13 @@ impl ConfigArgs {
     }
 }
 
+#[derive(clap::ValueEnum, Debug, Clone, Copy, Default, PartialEq, Eq)]
+enum EngineKind {
+    #[default]
+    Inproc,
+    Dds,
+}
+
 #[derive(Args, Debug, Clone, Default)]
 struct ExperimentArgs {
     /// Experiment seed (default: the configuration's, 1).
@@ -90,12 +98,21 @@ struct ExperimentArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// inproc: the node logic in this process (fast, bit-for-bit reproducible);
+    /// dds: the real node processes over DDS, in lockstep, one episode at a time.
+    #[arg(long, value_enum, default_value_t = EngineKind::Inproc)]
+    engine: EngineKind,
     #[command(flatten)]
     config: ConfigArgs,
 }
 
 impl ExperimentArgs {
     fn config(&self) -> anyhow::Result<Config> {
+        self.config.load(&self.extra_sets()?)
+    }
+
+    /// The flags as configuration overrides.
+    fn extra_sets(&self) -> anyhow::Result<Vec<String>> {
         let mut extra = Vec::new();
         if let Some(seed) = self.seed {
             extra.push(format!("seed={seed}"));
@@ -110,7 +127,7 @@ impl ExperimentArgs {
             let quoted: Vec<String> = list.iter().map(|a| format!("\"{}\"", a.trim())).collect();
             extra.push(format!("experiment.algorithms=[{}]", quoted.join(", ")));
         }
-        self.config.load(&extra)
+        Ok(extra)
     }
 }
 
@@ -124,11 +141,21 @@ fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
             .progress_chars("=> "),
     );
     let started = Instant::now();
-    let episodes = run_episodes(&config, &specs, args.jobs, &|_| bar.inc(1));
+    let episodes = match args.engine {
+        EngineKind::Inproc => run_episodes(&config, &specs, args.jobs, &|_| bar.inc(1)),
+        EngineKind::Dds => {
+            let sets = [args.config.set.clone(), args.extra_sets()?].concat();
+            dds_engine::run(&config, launch::world_file_arg(&args.config)?, sets, &specs, &|_| bar.inc(1))?
+        }
+    };
     let wall_s = started.elapsed().as_secs_f64();
     bar.finish_and_clear();
     let summary = summarize(&config, &episodes);
-    let threads = if args.jobs == 0 { rayon::current_num_threads() } else { args.jobs };
+    let threads = match (args.engine, args.jobs) {
+        (EngineKind::Dds, _) => 1,
+        (_, 0) => rayon::current_num_threads(),
+        (_, j) => j,
+    };
     let run = report::RunInfo { wall_s, threads };
     print!("{}", report::table(&config, &summary, &run));
     report::write_all(&args.out, &config, &summary, &episodes, &run)

@@ -104,3 +104,76 @@ fn an_episode_over_dds_moves_learns_pops_and_relapses() {
     });
     assert!(relapsed.count() >= 1, "no bubble came back");
 }
+
+#[test]
+fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_engine() {
+    let domain = domain(1);
+    let dir = tempfile::tempdir().unwrap();
+    let points = "experiment.start_points=[[-2.0, 0.0, 2.0], [-2.0, 1.0, 2.0]]";
+    let run = |engine: &str| {
+        let out = dir.path().join(engine);
+        let args = [
+            "experiment",
+            "--engine",
+            engine,
+            "--duration",
+            "60",
+            "--algorithms",
+            "q_htn",
+            "--set",
+            points,
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        let status = start(domain, &args).0.wait().unwrap();
+        assert!(status.success(), "--engine {engine} failed");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert!(out.join("figures").is_dir() && out.join("timeseries.csv").is_file());
+        summary["algorithms"]["q_htn"].clone()
+    };
+    let dds = run("dds");
+    let inproc = run("inproc");
+    assert_eq!(dds["episodes"], 2);
+    // The same seeds and, in lockstep, the same tick order except that a
+    // UAV may decide before it sees the other's new target: the episodes
+    // agree closely but need not be identical.
+    let pops = |s: &serde_json::Value| s["pops_sum"]["mean"].as_f64().unwrap();
+    let (a, b) = (pops(&dds), pops(&inproc));
+    assert!(a > 5.0 && (a - b).abs() <= 0.35 * b, "pops: dds {a}, inproc {b}");
+    let states = |s: &serde_json::Value| s["states_visited_uav_0"]["mean"].as_f64().unwrap();
+    assert!(states(&dds) >= 5.0, "{dds}");
+}
+
+#[test]
+fn the_launcher_says_which_node_died() {
+    let domain = domain(2);
+    let child = std::process::Command::new(perpetua())
+        .args(["launch", "--duration", "300", "--rtf", "1"])
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let launch = Process(child);
+    // Find the action server among the launcher's children and kill it.
+    let server = until("the action_server process", 20, || {
+        let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).ok()?;
+        children.split_whitespace().find_map(|c| {
+            let cmdline = std::fs::read_to_string(format!("/proc/{c}/cmdline")).ok()?;
+            cmdline.contains("\0action_server\0").then(|| c.parse::<i32>().unwrap())
+        })
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(server, libc::SIGKILL) };
+    let mut launch = launch;
+    let status = launch.0.wait().unwrap();
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(launch.0.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert!(!status.success(), "the launcher must fail when a node dies");
+    assert!(stderr.contains("node action_server died with signal 9"), "{stderr}");
+    // It stopped the other nodes too.
+    let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+    assert!(children.trim().is_empty(), "left running: {children}");
+}

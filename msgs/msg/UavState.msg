@@ -28,3 +28,5 @@ uint64 state_index
 # Whether a move is being executed, and its target way-point.
 bool moving
 geometry_msgs/Point target
+# Collision events (closer than the collision distance to another UAV) so far.
+uint32 collisions

@@ -6,7 +6,7 @@
 //! `uav_N/move` action, sending the setpoints.
 
 use std::collections::VecDeque;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
 use nalgebra::Point3;
@@ -17,6 +17,7 @@ use perpetua_msgs::perpetua_msgs::srv::{
     AddModel, AddModel_Request, AddModel_Response, DeleteModel, DeleteModel_Request, DeleteModel_Response,
 };
 use perpetua_msgs::ros2::{action_type_name, message_type_name, service_type_name};
+use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_msgs::std_msgs::msg::ColorRGBA;
 use perpetua_msgs::visualization_msgs::msg::{Marker, MarkerArray};
 use perpetua_world::{ActionServer, Cell, Move as GridMove, MoveEnd, MoveGoal, MoveResult, StateSpace};
@@ -46,6 +47,16 @@ pub fn params() -> Vec<ParamSpec> {
             "state_period_s",
             P::Double(0.1),
             "publish each UAV's state at least this often, simulated s",
+        ),
+        ParamSpec::new(
+            "lockstep",
+            P::Boolean(false),
+            "acknowledge each tick on tick_ack once the laws ran and every UAV whose move ended has its next goal",
+        ),
+        ParamSpec::new(
+            "lockstep_goal_timeout_s",
+            P::Double(5.0),
+            "in lockstep, acknowledge a tick anyway after this many wall seconds without the goals",
         ),
     ]);
     p
@@ -142,6 +153,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             qos,
         )?);
     }
+    let t = node.create_topic(&names.name("tick_ack")?, message_type_name::<Clock>(), &stream_qos(10))?;
+    let ack_pub = node.create_publisher::<Clock>(&t, None)?;
     let t = node.create_topic(&names.name("bubbles")?, message_type_name::<Bubbles>(), &latched_qos(1))?;
     let bubbles_pub = node.create_publisher::<Bubbles>(&t, None)?;
     let t =
@@ -178,6 +191,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut last_state: Vec<Option<(f64, UavStateMsg)>> = vec![None; n];
     let (mut next_bubbles, mut next_markers, mut bubbles_dirty) = (0.0, 0.0, true);
     let state_period = ros.f64("state_period_s");
+    let lockstep = matches!(ros.param("lockstep"), P::Boolean(true));
+    let goal_timeout = Duration::from_secs_f64(ros.f64("lockstep_goal_timeout_s").max(0.0));
+    let mut pending_ack: Option<(f64, Instant)> = None;
+    let mut acked = f64::NAN;
 
     let bubbles_msg = |core: &ActionServer, t: f64| Bubbles {
         header: header(t),
@@ -229,6 +246,12 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         }
         let tick = match latest.first().copied().flatten() {
             Some((t, _)) if t > now && latest.iter().all(|l| l.is_some_and(|(lt, _)| lt == t)) => Some(t),
+            Some((t, _)) if lockstep && t == acked && pending_ack.is_none() => {
+                // The physics sent an acknowledged tick again: it missed the ack.
+                let _ = ack_pub.publish(Clock { clock: time(t) });
+                latest.iter_mut().for_each(|l| *l = None);
+                None
+            }
             _ => None,
         };
         if let Some(t) = tick {
@@ -275,6 +298,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         .send_feedback(g.id, Move_Feedback { position: point(&p), distance_left: left });
                 }
             }
+        }
+
+        if lockstep && tick.is_some() {
+            pending_ack = Some((now, Instant::now()));
         }
 
         // Goals, results and cancels of each UAV's move action.
@@ -372,6 +399,21 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             }
         }
 
+        if let Some((t, since)) = pending_ack {
+            let all_moving = (0..n).all(|u| core.active_move(u).is_some());
+            if all_moving || since.elapsed() > goal_timeout {
+                if !all_moving {
+                    ros.log(
+                        LogLevel::Warn,
+                        &format!("lockstep: acknowledging t = {t:.2} s without every UAV's next goal"),
+                    );
+                }
+                let _ = ack_pub.publish(Clock { clock: time(t) });
+                pending_ack = None;
+                acked = t;
+            }
+        }
+
         // The bubble services.
         while let Ok(Some((req_id, request))) = delete_server.receive_request() {
             idle = false;
@@ -407,8 +449,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             for uav in 0..n {
                 let state = core.state_of(uav, now, &positions);
                 let target = core.active_move(uav).map(|m| m.target);
-                let msg =
+                let mut msg =
                     state_message(&grid, uav, now, &positions[uav], &state, space.index(&state), target);
+                msg.collisions = core.world().uav_collisions()[uav];
                 let due = match &last_state[uav] {
                     None => true,
                     Some((t, last)) => {
@@ -416,8 +459,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                             || last.time_rewards != msg.time_rewards
                             || last.direction != msg.direction
                             || last.moving != msg.moving
-                            || last.target != msg.target;
-                        (changed && *t < now) || now - t + 1e-9 >= state_period
+                            || last.target != msg.target
+                            || last.collisions != msg.collisions;
+                        changed || now - t + 1e-9 >= state_period
                     }
                 };
                 if due {

@@ -101,6 +101,7 @@ pub fn state_message(
         state_index: index,
         moving: target.is_some(),
         target: target.map(|c| point(&grid.position(c))).unwrap_or_default(),
+        collisions: 0,
     }
 }
 

@@ -10,6 +10,7 @@
 pub mod action_server_node;
 pub mod controller_node;
 pub mod graph;
+pub mod observer;
 pub mod physics_node;
 pub mod ros_args;
 pub mod runtime;

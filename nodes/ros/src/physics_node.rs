@@ -52,6 +52,11 @@ pub fn params() -> Vec<ParamSpec> {
             P::String("internal".into()),
             "internal: publish /clock; external: follow /clock",
         ),
+        ParamSpec::new(
+            "lockstep",
+            P::Boolean(false),
+            "step to tick n+1 only after the action server acknowledged tick n on tick_ack (as fast as the graph can)",
+        ),
     ]);
     p
 }
@@ -82,6 +87,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         "external" => true,
         other => bail!("parameter 'clock_source' is '{other}'; allowed: internal, external"),
     };
+    let lockstep = matches!(ros.param("lockstep"), P::Boolean(true));
+    if lockstep && external {
+        bail!("parameters 'lockstep' and clock_source 'external' exclude each other: the clock comes from one place");
+    }
     let mut sim = PhysicsSim::new(config.physics, &starts, &seeds);
     let dt = config.physics.dt;
 
@@ -91,6 +100,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         if external { None } else { Some(ros.node.create_publisher::<Clock>(&clock_topic, None)?) };
     let clock_sub =
         if external { Some(ros.node.create_subscription::<Clock>(&clock_topic, None)?) } else { None };
+    let ack_topic =
+        ros.node.create_topic(&ros.names.name("tick_ack")?, message_type_name::<Clock>(), &stream_qos(10))?;
+    let ack_sub = ros.node.create_subscription::<Clock>(&ack_topic, None)?;
     let mut pose_pubs = Vec::new();
     let mut setpoint_subs = Vec::new();
     for uav in 0..n {
@@ -128,37 +140,34 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let duration = ros.f64("duration_s");
     let mut paced_from = (Instant::now(), sim.tick(), ros.f64("real_time_factor"));
     let mut external_target = 0.0;
+    let mut last_publish = Instant::now();
     loop {
-        for (uav, sub) in setpoint_subs.iter().enumerate() {
-            loop {
-                match sub.take() {
-                    Ok(Some((sp, _))) => {
-                        let p = point3(&sp.point);
-                        if p.iter().all(|v| v.is_finite()) {
-                            sim.set_setpoint(uav, p);
-                        } else {
-                            ros.log(
-                                LogLevel::Warn,
-                                &format!("dropped a setpoint for UAV {uav} that is not finite"),
-                            );
-                        }
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        ros.log(
-                            LogLevel::Warn,
-                            &format!("dropped a malformed setpoint for UAV {uav}: {e:?}"),
-                        );
-                        break;
-                    }
-                }
-            }
-        }
+        drain_setpoints(&ros, &setpoint_subs, &mut sim);
         if duration > 0.0 && sim.time() + dt / 2.0 > duration {
             ros.log(LogLevel::Info, &format!("episode over at t = {:.2} s", sim.time()));
             return Ok(());
         }
-        if let Some(sub) = &clock_sub {
+        if lockstep {
+            // The action server acknowledges each tick once it has applied
+            // the laws and has the next goal of every UAV whose move ended.
+            let mut acked = false;
+            while let Ok(Some((a, _))) = ack_sub.take() {
+                acked |= (seconds(&a.clock) - sim.time()).abs() < dt / 4.0;
+            }
+            if !acked {
+                // A tick published before the action server matched is
+                // lost: publish it again until it is acknowledged.
+                if last_publish.elapsed() > Duration::from_millis(200) {
+                    publish(&sim)?;
+                    last_publish = Instant::now();
+                }
+                std::thread::sleep(Duration::from_micros(50));
+                continue;
+            }
+            // The setpoints of the goals that tick brought were sent before
+            // its acknowledgement.
+            drain_setpoints(&ros, &setpoint_subs, &mut sim);
+        } else if let Some(sub) = &clock_sub {
             while let Ok(Some((c, _))) = sub.take() {
                 external_target = seconds(&c.clock);
             }
@@ -182,5 +191,33 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         }
         sim.step();
         publish(&sim).context("publishing the tick")?;
+        last_publish = Instant::now();
+    }
+}
+
+/// Applies every setpoint received; a malformed or non-finite one is
+/// dropped with a warning.
+fn drain_setpoints(ros: &RosNode, subs: &[ros2_client::Subscription<PointStamped>], sim: &mut PhysicsSim) {
+    for (uav, sub) in subs.iter().enumerate() {
+        loop {
+            match sub.take() {
+                Ok(Some((sp, _))) => {
+                    let p = point3(&sp.point);
+                    if p.iter().all(|v| v.is_finite()) {
+                        sim.set_setpoint(uav, p);
+                    } else {
+                        ros.log(
+                            LogLevel::Warn,
+                            &format!("dropped a setpoint for UAV {uav} that is not finite"),
+                        );
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    ros.log(LogLevel::Warn, &format!("dropped a malformed setpoint for UAV {uav}: {e:?}"));
+                    break;
+                }
+            }
+        }
     }
 }

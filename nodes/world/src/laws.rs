@@ -59,6 +59,8 @@ pub struct World {
     /// collision distance: an approach counts once.
     in_contact: Vec<bool>,
     collisions: u64,
+    /// Collision events each UAV took part in.
+    uav_collisions: Vec<u32>,
     /// Scratch for the pops of one tick: (bubble, uav, distance).
     candidates: Vec<(usize, usize, f64)>,
 }
@@ -89,6 +91,7 @@ impl World {
             popped: Vec::new(),
             in_contact: vec![false; uavs * uavs.saturating_sub(1) / 2],
             collisions: 0,
+            uav_collisions: vec![0; uavs],
             candidates: Vec::new(),
         }
     }
@@ -106,6 +109,11 @@ impl World {
     /// Collision events so far.
     pub fn collisions(&self) -> u64 {
         self.collisions
+    }
+
+    /// Collision events each UAV took part in (each event counts for both).
+    pub fn uav_collisions(&self) -> &[u32] {
+        &self.uav_collisions
     }
 
     /// The index of the bubble named `name`.
@@ -141,6 +149,8 @@ impl World {
                 let close = (positions[i] - positions[j]).norm_squared() < limit2;
                 if close && !self.in_contact[pair] {
                     new += 1;
+                    self.uav_collisions[i] += 1;
+                    self.uav_collisions[j] += 1;
                 }
                 self.in_contact[pair] = close;
                 pair += 1;
