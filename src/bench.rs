@@ -27,6 +27,10 @@ pub(crate) struct BenchArgs {
     /// Largest proximity-index size (a power of ten).
     #[arg(long, default_value_t = 100_000)]
     max_bubbles: usize,
+    /// Measure the graph over DDS instead: the highest real-time factor it keeps up with, and the latency from a
+    /// setpoint to the state update it causes (starts node processes on ROS_DOMAIN_ID, loopback only).
+    #[arg(long)]
+    dds: bool,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -181,6 +185,9 @@ fn proximity(max_bubbles: usize, repeats: usize) {
 
 pub(crate) fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let config = args.config.load(&[])?;
+    if args.dds {
+        return dds(&config, args);
+    }
     println!(
         "perpetua bench: seed {}, {} s episodes, median of {} runs, {} cores\n",
         config.seed,
@@ -195,5 +202,108 @@ pub(crate) fn run(args: &BenchArgs) -> anyhow::Result<()> {
     println!();
     planner(&config, args.repeats);
     proximity(args.max_bubbles, args.repeats);
+    Ok(())
+}
+
+/// The graph over DDS: real-time factors and latency.
+fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
+    use crate::launch::{
+        node_commands, spawn, stop_all, stop_flag, supervise, world_file_arg, Episode, Pacing,
+    };
+    use perpetua_engine::{run_episode, EpisodeSpec};
+    use perpetua_ros::observer::EpisodeWatcher;
+
+    let stop = stop_flag()?;
+    let domain = perpetua_ros::runtime::domain_id_from_env()?;
+    let world_file = world_file_arg(&args.config)?;
+    let sim_s = 20.0;
+    let mut c = config.clone();
+    c.duration_s = sim_s;
+    let spec = EpisodeSpec { algorithm: Algorithm::QHtn, starts: c.start_sets()[0].clone() };
+    let inproc = run_episode(&c, spec.clone());
+    let inproc_decisions: u64 = inproc.last().uavs.iter().map(|u| u.decisions).sum();
+    println!("perpetua bench --dds: {sim_s} s episodes of q_htn from start set 0, ROS_DOMAIN_ID {domain}, loopback\n");
+    println!("| pacing | wall s | sim s / wall s | decisions (DDS) | decisions (in-process) | ratio | pops (DDS / in-process) |");
+    println!("|---|---|---|---|---|---|---|");
+    let pacings = [1.0, 5.0, 10.0, 20.0, 50.0, 100.0]
+        .map(Pacing::RealTime)
+        .into_iter()
+        .chain([Pacing::RealTime(0.0), Pacing::Lockstep]);
+    for pacing in pacings {
+        let mut watcher = EpisodeWatcher::new(domain, spec.starts.len())?;
+        let episode = Episode {
+            config: &c,
+            world_file: world_file.clone(),
+            sets: [args.config.set.clone(), vec![format!("duration_s={sim_s:?}")]].concat(),
+            algorithm: spec.algorithm,
+            starts: &spec.starts,
+            pacing,
+            service_mapping: "enhanced".into(),
+        };
+        let mut nodes = spawn(&node_commands(&episode), Some(domain), true)?;
+        // The physics waits 0.5 s for matching before its first tick.
+        let started = Instant::now();
+        let outcome = supervise(&mut nodes, &stop, || watcher.poll());
+        let wall = started.elapsed().as_secs_f64() - 0.5;
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        watcher.poll();
+        stop_all(&mut nodes);
+        if !outcome? {
+            return Ok(());
+        }
+        let r = watcher.result(spec.clone(), sim_s, 1.0);
+        let decisions: u64 = r.last().uavs.iter().map(|u| u.decisions).sum();
+        let label = match pacing {
+            Pacing::RealTime(0.0) => "as fast as possible".to_owned(),
+            Pacing::RealTime(x) => format!("real-time factor {x}"),
+            Pacing::Lockstep => "lockstep".to_owned(),
+        };
+        println!(
+            "| {label} | {wall:.2} | {:.1} | {decisions} | {inproc_decisions} | {:.2} | {} / {} |",
+            sim_s / wall,
+            decisions as f64 / inproc_decisions as f64,
+            r.pops_sum(),
+            inproc.pops_sum()
+        );
+    }
+
+    // Latency: the physics follows this process's clock; the action server
+    // publishes every tick's state.
+    let world = if world_file.is_empty() { String::new() } else { world_file.clone() };
+    let physics = vec![
+        "--ros-args".to_owned(),
+        "-p".into(),
+        format!("world_file:='{world}'"),
+        "-p".into(),
+        "starts:=[-2.0, 1.0, 2.0]".into(),
+        "-p".into(),
+        "clock_source:=external".into(),
+    ];
+    let server = vec![
+        "--ros-args".to_owned(),
+        "-p".into(),
+        format!("world_file:='{world}'"),
+        "-p".into(),
+        "uavs:=1".into(),
+        "-p".into(),
+        "state_period_s:=0.0".into(),
+    ];
+    let cmds = vec![
+        ("action_server".to_owned(), "action_server".to_owned(), server),
+        ("physics".to_owned(), "physics".to_owned(), physics),
+    ];
+    let mut nodes = spawn(&cmds, Some(domain), true)?;
+    let result = perpetua_ros::bench::setpoint_to_state(domain, config.physics.dt, 1000);
+    stop_all(&mut nodes);
+    let l = result?;
+    println!(
+        "\nLatency from a setpoint (and its tick's /clock) to the state update it causes, through the physics and \
+         the action server processes, {} samples: p50 {:.0} us, p90 {:.0} us, p99 {:.0} us, max {:.0} us",
+        l.0.len(),
+        l.quantile(0.5),
+        l.quantile(0.9),
+        l.quantile(0.99),
+        l.quantile(1.0)
+    );
     Ok(())
 }

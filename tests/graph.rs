@@ -107,7 +107,8 @@ fn an_episode_over_dds_moves_learns_pops_and_relapses() {
 
 #[test]
 fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_engine() {
-    let domain = domain(1);
+    // Its two episodes use this domain and the next.
+    let domain = domain(6);
     let dir = tempfile::tempdir().unwrap();
     let points = "experiment.start_points=[[-2.0, 0.0, 2.0], [-2.0, 1.0, 2.0]]";
     let run = |engine: &str| {
@@ -176,4 +177,54 @@ fn the_launcher_says_which_node_died() {
     // It stopped the other nodes too.
     let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
     assert!(children.trim().is_empty(), "left running: {children}");
+}
+
+#[test]
+fn nodes_started_from_the_params_file_run_an_episode() {
+    let domain = domain(3);
+    let root = env!("CARGO_MANIFEST_DIR");
+    let params = format!("{root}/launch_scripts/params.yaml");
+    let mut node = test_node(domain, "params_observer");
+    let mut subs = Vec::new();
+    for uav in 0..2 {
+        let t = node
+            .create_topic(
+                &name(&format!("/uav_{uav}/telemetry")),
+                message_type_name::<LearningTelemetry>(),
+                &keep_all(),
+            )
+            .unwrap();
+        subs.push(node.create_subscription::<LearningTelemetry>(&t, Some(keep_all())).unwrap());
+    }
+    let with = |program: &str, name: &str, extra: &[&str]| {
+        let mut args =
+            vec!["-r".to_owned(), format!("__node:={name}"), "--params-file".into(), params.clone()];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        node_process(domain, program, &args)
+    };
+    let _server = with("action_server", "action_server", &[]);
+    let _c0 = with("uav_controller", "uav_controller_0", &[]);
+    let _c1 = with("uav_controller", "uav_controller_1", &[]);
+    let mut physics = with("physics", "physics", &["-p", "real_time_factor:=8.0", "-p", "duration_s:=24.0"]);
+    let status = physics.0.wait().unwrap();
+    assert!(status.success());
+    std::thread::sleep(Duration::from_millis(300));
+    for (u, sub) in subs.iter().enumerate() {
+        let mut seen = Vec::new();
+        drain(sub, &mut seen);
+        assert!(seen.len() >= 4, "UAV {u}: {} decisions", seen.len());
+        assert!(seen.iter().all(|m| m.algorithm == "q_htn"), "from params.yaml");
+    }
+}
+
+#[test]
+fn the_ros_2_launch_file_is_valid_python() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = std::process::Command::new("python3")
+        .args(["-c", "import ast, sys; ast.parse(open(sys.argv[1]).read())"])
+        .arg(format!("{root}/launch_scripts/perpetua.launch.py"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }

@@ -281,3 +281,43 @@ fn the_physics_follows_an_external_clock() {
         assert!(all.iter().all(|p| stamp(p) <= target + 1e-6));
     }
 }
+
+#[test]
+fn malformed_samples_are_dropped_and_the_nodes_keep_running() {
+    let domain = domain(5);
+    let _server = node_process(domain, "action_server", &ONE_UAV);
+    let _physics = physics(domain, &[]);
+    let mut node = test_node(domain, "vandal");
+    // A Clock's 8 bytes on the pose topic: too short for a PoseStamped.
+    let t =
+        node.create_topic(&name("/uav_0/pose"), message_type_name::<PoseStamped>(), &volatile(10)).unwrap();
+    let garbage = node.create_publisher::<Clock>(&t, None).unwrap();
+    // A setpoint that is not finite.
+    let t = node
+        .create_topic(
+            &name("/uav_0/setpoint"),
+            message_type_name::<perpetua_msgs::geometry_msgs::msg::PointStamped>(),
+            &keep_all(),
+        )
+        .unwrap();
+    let setpoint =
+        node.create_publisher::<perpetua_msgs::geometry_msgs::msg::PointStamped>(&t, None).unwrap();
+    let delete: Client<DeleteModel_Request, DeleteModel_Response> =
+        client(&mut node, "/delete_model", &service_type_name::<DeleteModel>());
+    let _ = call_retrying(&delete, DeleteModel_Request { name: "warm_up".into() });
+    for _ in 0..20 {
+        garbage.publish(Clock::default()).unwrap();
+        let nan = Point { x: f64::NAN, y: 0.0, z: 0.0 };
+        setpoint
+            .publish(perpetua_msgs::geometry_msgs::msg::PointStamped { point: nan, ..Default::default() })
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Both nodes still answer and the UAV is still where it was.
+    let r = call(&delete, DeleteModel_Request { name: "bubble_1".into() });
+    assert!(r.success, "{r:?}");
+    let t = node.create_topic(&name("/uav_0"), message_type_name::<UavState>(), &keep_all()).unwrap();
+    let states = node.create_subscription::<UavState>(&t, Some(keep_all())).unwrap();
+    let (s, _) = until("a fresh state", 10, || states.take().ok().flatten());
+    assert!((s.position.x + 2.0).abs() < 0.1 && (s.position.z - 3.0).abs() < 0.1, "{s:?}");
+}

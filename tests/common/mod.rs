@@ -11,10 +11,11 @@ use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::qos::{Durability, History};
 use ros2_client::{Context, Name, Node, NodeName, NodeOptions, QosProfile};
 
-/// A domain id for one test: tests in parallel (and test binaries run at
-/// the same time) do not hear each other.
+/// A domain id for test number `test` (0 to 7) of a test binary: tests
+/// running in parallel do not hear each other, nor another checkout's
+/// tests run at the same time, unless their process ids meet modulo 25.
 pub fn domain(test: u16) -> u16 {
-    (std::process::id() % 40) as u16 * 5 + test % 5 + 10
+    (std::process::id() % 25) as u16 * 8 + test % 8 + 10
 }
 
 /// The perpetua executable.
