@@ -245,14 +245,20 @@ fn parameters_are_read_and_set_remotely_and_ill_typed_ones_refused() {
 }
 
 #[test]
-fn the_physics_follows_an_external_clock() {
+fn the_physics_follows_an_external_clock_in_a_namespace_with_a_remap() {
     let domain = domain(0);
-    let _physics = physics(domain, &["-p", "clock_source:=external"]);
+    // In namespace /team its relative names move (/team/clock), and one is
+    // remapped: uav_0/pose -> /observed/pose.
+    let _physics = physics(
+        domain,
+        &["-p", "clock_source:=external", "-r", "__ns:=/team", "-r", "uav_0/pose:=/observed/pose"],
+    );
     let mut node = test_node(domain, "clock_source");
-    let t = node.create_topic(&name("/clock"), message_type_name::<Clock>(), &volatile(10)).unwrap();
+    let t = node.create_topic(&name("/team/clock"), message_type_name::<Clock>(), &volatile(10)).unwrap();
     let clock = node.create_publisher::<Clock>(&t, None).unwrap();
-    let t =
-        node.create_topic(&name("/uav_0/pose"), message_type_name::<PoseStamped>(), &volatile(10)).unwrap();
+    let t = node
+        .create_topic(&name("/observed/pose"), message_type_name::<PoseStamped>(), &volatile(10))
+        .unwrap();
     let poses = node.create_subscription::<PoseStamped>(&t, Some(volatile(1000))).unwrap();
     let stamp = |p: &PoseStamped| f64::from(p.header.stamp.sec) + f64::from(p.header.stamp.nanosec) * 1e-9;
     for target in [1.0, 2.5] {
