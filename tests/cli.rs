@@ -138,3 +138,39 @@ fn a_world_file_runs_the_large_world() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(summary["algorithms"]["q"]["states_visited_uav_7"].is_object());
 }
+
+#[test]
+fn a_node_refuses_unknown_and_ill_typed_parameters_by_name() {
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["node", "physics", "--ros-args", "-p", "real_time_factor:=fast"],
+            "parameter 'real_time_factor' is of type double, not string",
+        ),
+        (
+            &["node", "physics", "--ros-args", "-p", "warp_speed:=9"],
+            "unknown parameter 'warp_speed' for node /physics; declared:",
+        ),
+        (
+            &["node", "uav_controller", "--ros-args", "-p", "uav_id:=0.5"],
+            "parameter 'uav_id' is of type integer, not double",
+        ),
+        (&["node", "action_server", "--ros-args", "--bogus"], "unknown ROS argument '--bogus'"),
+        (
+            &["node", "teleporter"],
+            "unknown node 'teleporter'; the nodes are physics, action_server, uav_controller",
+        ),
+    ];
+    for (args, expected) in cases {
+        let o = perpetua(args);
+        assert!(!o.status.success(), "{args:?} should fail");
+        assert!(stderr(&o).contains(expected), "{args:?}: {}", stderr(&o));
+    }
+    // The thin node programs say the same.
+    let o =
+        Command::new(env!("CARGO_BIN_EXE_physics")).args(["--ros-args", "-p", "seed:=x"]).output().unwrap();
+    assert!(
+        !o.status.success() && stderr(&o).contains("parameter 'seed' is of type integer, not string"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -169,8 +169,28 @@ fn a_move_goal_from_a_test_client_moves_the_uav_and_returns_the_state_reached() 
     let client = move_client(&mut node);
     wait_for_server(&mut node);
 
-    // Off the grid: x = -3 does not exist.
+    let t = node
+        .create_topic(
+            &name("/rosout"),
+            message_type_name::<perpetua_msgs::rcl_interfaces::msg::Log>(),
+            &keep_all(),
+        )
+        .unwrap();
+    let rosout =
+        node.create_subscription::<perpetua_msgs::rcl_interfaces::msg::Log>(&t, Some(keep_all())).unwrap();
+    // Off the grid: x = -3 does not exist. The protocol has no field for
+    // the reason: the action server logs it to /rosout.
     assert_eq!(send(&client, step("move_left")), None);
+    let log = until("the reason on /rosout", 10, || {
+        let mut all = Vec::new();
+        drain(&rosout, &mut all);
+        all.into_iter().find(|l| l.msg.contains("rejected a move goal for UAV 0"))
+    });
+    assert!(
+        log.msg.contains("move_left from way-point") && log.msg.contains("would leave the grid"),
+        "{log:?}"
+    );
+    assert_eq!(log.name, "action_server");
     assert_eq!(send(&client, step("move_sideways")), None);
     // A way-point target: (-2, 0, 3).
     let goal = Move_Goal { r#move: String::new(), target: Point { x: -2.0, y: 0.0, z: 3.0 } };
