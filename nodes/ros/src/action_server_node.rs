@@ -10,16 +10,15 @@ use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
 use nalgebra::Point3;
-use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped, Vector3};
+use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
 use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_Result};
-use perpetua_msgs::perpetua_msgs::msg::{Bubble, Bubbles, RewardCollected, UavState as UavStateMsg};
+use perpetua_msgs::perpetua_msgs::msg::{Bubbles, RewardCollected, UavState as UavStateMsg};
 use perpetua_msgs::perpetua_msgs::srv::{
     AddModel, AddModel_Request, AddModel_Response, DeleteModel, DeleteModel_Request, DeleteModel_Response,
 };
 use perpetua_msgs::ros2::{action_type_name, message_type_name, service_type_name};
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
-use perpetua_msgs::std_msgs::msg::ColorRGBA;
-use perpetua_msgs::visualization_msgs::msg::{Marker, MarkerArray};
+use perpetua_msgs::visualization_msgs::msg::MarkerArray;
 use perpetua_world::{ActionServer, Cell, Move as GridMove, MoveEnd, MoveGoal, MoveResult, StateSpace};
 use ros2_client::action::{ActionServerQosPolicies, GoalId};
 use ros2_client::action_msgs::{GoalInfo, GoalStatus, GoalStatusArray, GoalStatusEnum};
@@ -196,20 +195,6 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut pending_ack: Option<(f64, Instant)> = None;
     let mut acked = f64::NAN;
 
-    let bubbles_msg = |core: &ActionServer, t: f64| Bubbles {
-        header: header(t),
-        bubbles: core
-            .world()
-            .bubbles()
-            .iter()
-            .map(|b| Bubble {
-                name: b.name.clone(),
-                position: point(&b.position),
-                available: b.available,
-                popped_at: b.popped_at.map(time).unwrap_or_default(),
-            })
-            .collect(),
-    };
     let publish_status = |server: &MoveServer, current: &Option<Goal>, done: &VecDeque<Goal>| {
         let list = current.iter().chain(done.iter()).map(|g| GoalStatus {
             goal_info: GoalInfo { goal_id: g.id, stamp: g.accepted },
@@ -470,14 +455,14 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 }
             }
             if bubbles_dirty || now + 1e-9 >= next_bubbles {
-                let _ = bubbles_pub.publish(bubbles_msg(&core, now));
+                let _ = bubbles_pub.publish(perpetua_graph::messages::bubbles(core.world(), now));
                 bubbles_dirty = false;
                 if now + 1e-9 >= next_bubbles {
                     next_bubbles = now + 1.0;
                 }
             }
             if now + 1e-9 >= next_markers {
-                let _ = markers_pub.publish(markers(&core, &positions, now));
+                let _ = markers_pub.publish(perpetua_graph::messages::markers(core.world(), &positions, now));
                 next_markers = now + 0.1;
             }
         }
@@ -533,38 +518,4 @@ fn complete(
         done.pop_front();
     }
     done.push_back(g);
-}
-
-fn markers(core: &ActionServer, positions: &[Point3<f64>], t: f64) -> MarkerArray {
-    let sphere = |ns: &str, id: i32, p: &Point3<f64>, d: f64, color: ColorRGBA| Marker {
-        header: header(t),
-        ns: ns.into(),
-        id,
-        r#type: Marker::SPHERE,
-        action: Marker::ADD,
-        pose: perpetua_msgs::geometry_msgs::msg::Pose {
-            position: point(p),
-            orientation: perpetua_msgs::geometry_msgs::msg::Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
-        },
-        scale: Vector3 { x: d, y: d, z: d },
-        color,
-        frame_locked: false,
-        ..Default::default()
-    };
-    let mut markers: Vec<Marker> = positions
-        .iter()
-        .enumerate()
-        .map(|(i, p)| sphere("uavs", i as i32, p, 0.25, ColorRGBA { r: 0.1, g: 0.3, b: 0.9, a: 1.0 }))
-        .collect();
-    for (i, b) in core.world().bubbles().iter().enumerate() {
-        let alpha = if b.available { 0.6 } else { 0.08 };
-        markers.push(sphere(
-            "bubbles",
-            i as i32,
-            &b.position,
-            0.4,
-            ColorRGBA { r: 0.95, g: 0.6, b: 0.1, a: alpha },
-        ));
-    }
-    MarkerArray { markers }
 }
