@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use perpetua_agent::Algorithm;
 use perpetua_engine::{episode_specs, run_episodes, summarize, Config};
 
+mod bags;
 mod bench;
 mod dds_engine;
 mod figures;
@@ -41,6 +42,9 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Run one episode as the four ROS 2 nodes over DDS (physics, action_server, two uav_controllers).
     Launch(launch::LaunchArgs),
+    /// Inspect or repair a bag.
+    #[command(subcommand)]
+    Bag(bags::BagCommand),
     /// Run one node program: physics, action_server or uav_controller, with --ros-args.
     Node {
         /// physics, action_server or uav_controller.
@@ -102,6 +106,9 @@ struct ExperimentArgs {
     /// dds: the real node processes over DDS, in lockstep, one episode at a time.
     #[arg(long, value_enum, default_value_t = EngineKind::Inproc)]
     engine: EngineKind,
+    /// Record every episode as a rosbag2 MCAP bag under DIR (<algorithm>_<episode>); in-process engine only.
+    #[arg(long, value_name = "DIR")]
+    bags: Option<PathBuf>,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -142,7 +149,13 @@ fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     );
     let started = Instant::now();
     let episodes = match args.engine {
-        EngineKind::Inproc => run_episodes(&config, &specs, args.jobs, &|_| bar.inc(1)),
+        EngineKind::Inproc => match &args.bags {
+            None => run_episodes(&config, &specs, args.jobs, &|_| bar.inc(1)),
+            Some(dir) => bags::run_with_bags(&config, &specs, args.jobs, dir, &|_| bar.inc(1))?,
+        },
+        EngineKind::Dds if args.bags.is_some() => {
+            anyhow::bail!("--bags records the in-process engine's episodes; with --engine dds use perpetua record (not built yet)")
+        }
         EngineKind::Dds => {
             let sets = [args.config.set.clone(), args.extra_sets()?].concat();
             dds_engine::run(&config, launch::world_file_arg(&args.config)?, sets, &specs, &|_| bar.inc(1))?
@@ -174,6 +187,7 @@ fn main() -> ExitCode {
         Some(Command::Experiment(args)) => run_experiment(args),
         Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Launch(args)) => launch::run(args),
+        Some(Command::Bag(command)) => bags::run(command),
         Some(Command::Node { name, args }) => return perpetua::node_main(name, args.clone()),
     };
     match result {

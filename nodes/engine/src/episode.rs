@@ -4,7 +4,7 @@
 //! the same episode, bit for bit.
 
 use nalgebra::Point3;
-use perpetua_agent::{Algorithm, Controller, Decision, SourceCounts};
+use perpetua_agent::{Algorithm, Controller, Decision, SourceCounts, Telemetry};
 use perpetua_physics::PhysicsSim;
 use perpetua_world::{ActionServer, Cell, LawsOutcome, MoveGoal, MoveResult};
 use serde::Serialize;
@@ -89,12 +89,61 @@ impl EpisodeResult {
 pub trait EpisodeObserver {
     /// After the physics integrated tick `tick` (time `t`).
     fn on_physics(&mut self, _t: f64, _positions: &[Point3<f64>]) {}
-    /// After the laws ran at `t`.
-    fn on_laws(&mut self, _t: f64, _outcome: &LawsOutcome, _server: &ActionServer) {}
+    /// After the laws ran at `t` on the UAVs at `positions`.
+    fn on_laws(
+        &mut self,
+        _t: f64,
+        _positions: &[Point3<f64>],
+        _outcome: &LawsOutcome,
+        _server: &ActionServer,
+    ) {
+    }
     /// A move ended.
     fn on_move_result(&mut self, _t: f64, _result: &MoveResult) {}
-    /// A controller decided and its move started towards `setpoint`.
-    fn on_decision(&mut self, _t: f64, _uav: usize, _decision: &Decision, _setpoint: Point3<f64>) {}
+    /// A controller decided in the state of dense index `state_index`, and
+    /// its move started towards `setpoint`.
+    fn on_decision(
+        &mut self,
+        _t: f64,
+        _uav: usize,
+        _decision: &Decision,
+        _telemetry: &Telemetry,
+        _state_index: u64,
+        _setpoint: Point3<f64>,
+    ) {
+    }
+}
+
+/// An observer that may be absent (its creation failed, or none was asked for).
+impl<O: EpisodeObserver> EpisodeObserver for Option<O> {
+    fn on_physics(&mut self, t: f64, positions: &[Point3<f64>]) {
+        if let Some(o) = self {
+            o.on_physics(t, positions);
+        }
+    }
+    fn on_laws(&mut self, t: f64, positions: &[Point3<f64>], outcome: &LawsOutcome, server: &ActionServer) {
+        if let Some(o) = self {
+            o.on_laws(t, positions, outcome, server);
+        }
+    }
+    fn on_move_result(&mut self, t: f64, result: &MoveResult) {
+        if let Some(o) = self {
+            o.on_move_result(t, result);
+        }
+    }
+    fn on_decision(
+        &mut self,
+        t: f64,
+        uav: usize,
+        decision: &Decision,
+        telemetry: &Telemetry,
+        state_index: u64,
+        setpoint: Point3<f64>,
+    ) {
+        if let Some(o) = self {
+            o.on_decision(t, uav, decision, telemetry, state_index, setpoint);
+        }
+    }
 }
 
 /// Observes nothing.
@@ -174,7 +223,7 @@ impl Engine {
         if !self.started {
             self.started = true;
             let outcome = self.server.apply_laws(0.0, self.physics.positions());
-            observer.on_laws(0.0, &outcome, &self.server);
+            observer.on_laws(0.0, self.physics.positions(), &outcome, &self.server);
             for uav in 0..self.controllers.len() {
                 self.decide(uav, observer);
             }
@@ -183,7 +232,7 @@ impl Engine {
             let t = self.physics.time();
             observer.on_physics(t, self.physics.positions());
             let outcome = self.server.apply_laws(t, self.physics.positions());
-            observer.on_laws(t, &outcome, &self.server);
+            observer.on_laws(t, self.physics.positions(), &outcome, &self.server);
             for uav in 0..self.controllers.len() {
                 if let Some(result) = self.server.finish_move(uav, t, self.physics.positions()) {
                     self.failed_moves += u64::from(!result.success());
@@ -207,7 +256,9 @@ impl Engine {
             .start_move(uav, MoveGoal::Step(decision.mv), t, positions)
             .expect("a move of the pruned list from an idle UAV is always accepted");
         self.physics.set_setpoint(uav, setpoint);
-        observer.on_decision(t, uav, &decision, setpoint);
+        let controller = &self.controllers[uav];
+        let index = controller.dictionary().index(&state);
+        observer.on_decision(t, uav, &decision, controller.telemetry(), index, setpoint);
     }
 
     fn sample_if_due(&mut self) {

@@ -46,6 +46,33 @@ pub fn run_episodes(
     })
 }
 
+/// As [`run_episodes`], with an observer per episode (a bag recorder):
+/// `make(i, spec)` makes episode i's observer, `finish` takes it back
+/// when the episode is over.
+pub fn run_episodes_observed<O: crate::episode::EpisodeObserver>(
+    config: &Config,
+    specs: &[EpisodeSpec],
+    threads: usize,
+    make: &(dyn Fn(usize, &EpisodeSpec) -> O + Sync),
+    finish: &(dyn Fn(O) + Sync),
+    on_done: &(dyn Fn(&EpisodeResult) + Sync),
+) -> Vec<EpisodeResult> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
+    pool.install(|| {
+        specs
+            .par_iter()
+            .enumerate()
+            .map(|(i, spec)| {
+                let mut observer = make(i, spec);
+                let r = crate::episode::Engine::new(config, spec.clone()).run(&mut observer);
+                finish(observer);
+                on_done(&r);
+                r
+            })
+            .collect()
+    })
+}
+
 /// One algorithm's results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AlgorithmSummary {

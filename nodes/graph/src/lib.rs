@@ -3,4 +3,6 @@
 //! episodes recorded to MCAP in the rosbag2 layout.
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod bag;
 pub mod messages;
+pub mod recorder;

@@ -7,7 +7,7 @@ use perpetua_msgs::builtin_interfaces::msg::Time;
 use perpetua_msgs::geometry_msgs::msg::Point;
 use perpetua_msgs::geometry_msgs::msg::{Pose, Quaternion, Vector3};
 use perpetua_msgs::perpetua_msgs::msg::UavState as UavStateMsg;
-use perpetua_msgs::perpetua_msgs::msg::{Bubble, Bubbles};
+use perpetua_msgs::perpetua_msgs::msg::{Bubble, Bubbles, LearningTelemetry};
 use perpetua_msgs::std_msgs::msg::ColorRGBA;
 use perpetua_msgs::std_msgs::msg::Header;
 use perpetua_msgs::visualization_msgs::msg::{Marker, MarkerArray};
@@ -133,6 +133,32 @@ pub fn markers(world: &World, positions: &[Point3<f64>], t: f64) -> MarkerArray 
         ));
     }
     MarkerArray { markers }
+}
+
+/// One decision's learning telemetry.
+pub fn telemetry_message(
+    uav: usize,
+    algorithm: perpetua_agent::Algorithm,
+    decision: &perpetua_agent::Decision,
+    tel: &perpetua_agent::Telemetry,
+    t: f64,
+    state_index: u64,
+) -> LearningTelemetry {
+    LearningTelemetry {
+        header: header(t),
+        uav_id: uav as u32,
+        algorithm: algorithm.name().into(),
+        eps: decision.eps,
+        action: decision.mv.name().into(),
+        source: decision.source.name().into(),
+        no_plan: decision.no_plan,
+        state_index,
+        reward: tel.reward,
+        cumulative_reward: tel.cumulative_reward,
+        pops: tel.rewards as u32,
+        states_visited: tel.states_visited as u32,
+        decisions: tel.decisions,
+    }
 }
 
 /// Every bubble of the registry and its state.

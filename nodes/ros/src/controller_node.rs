@@ -18,7 +18,7 @@ use ros2_client::log::LogLevel;
 use ros2_client::{ParameterValue as P, RmwRequestId};
 
 use crate::graph::{
-    header, latched_qos, point3, seconds, state_of_message, state_topic, stream_qos, uav_topic, EVENT_DEPTH,
+    latched_qos, point3, seconds, state_of_message, state_topic, stream_qos, uav_topic, EVENT_DEPTH,
 };
 use crate::runtime::{ParamSpec, RosNode};
 use crate::{config_params, load_config, service_mapping};
@@ -241,7 +241,6 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn publish_telemetry(
     publisher: &ros2_client::Publisher<LearningTelemetry>,
     controller: &Controller,
@@ -251,21 +250,13 @@ fn publish_telemetry(
     t: f64,
     state_index: u64,
 ) {
-    let tel = controller.telemetry();
-    let msg = LearningTelemetry {
-        header: header(t),
-        uav_id: uav as u32,
-        algorithm: algorithm.name().into(),
-        eps: decision.eps,
-        action: decision.mv.name().into(),
-        source: decision.source.name().into(),
-        no_plan: decision.no_plan,
+    let msg = perpetua_graph::messages::telemetry_message(
+        uav,
+        algorithm,
+        decision,
+        controller.telemetry(),
+        t,
         state_index,
-        reward: tel.reward,
-        cumulative_reward: tel.cumulative_reward,
-        pops: tel.rewards as u32,
-        states_visited: tel.states_visited as u32,
-        decisions: tel.decisions,
-    };
+    );
     let _ = publisher.publish(msg);
 }

@@ -1,0 +1,174 @@
+//! `perpetua bag info` and `perpetua bag recover`, and the experiment's
+//! `--bags DIR`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use anyhow::{anyhow, Context as _};
+use clap::Subcommand;
+use perpetua_engine::experiment::run_episodes_observed;
+use perpetua_engine::{Config, EpisodeResult, EpisodeSpec};
+use perpetua_graph::bag::{self, BagContents};
+use perpetua_graph::recorder::BagRecorder;
+use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, RewardCollected};
+
+#[derive(Subcommand, Debug)]
+pub(crate) enum BagCommand {
+    /// What `ros2 bag info` prints (duration, start, topics, types, counts), and the episode's summary.
+    Info {
+        /// A bag directory (or its .mcap file).
+        bag: PathBuf,
+    },
+    /// Rewrite a torn bag (its recorder killed) into a complete one.
+    Recover {
+        /// The torn bag directory or .mcap file.
+        bag: PathBuf,
+        /// The new bag directory.
+        out: PathBuf,
+    },
+}
+
+pub(crate) fn run(command: &BagCommand) -> anyhow::Result<()> {
+    match command {
+        BagCommand::Info { bag } => {
+            let contents = bag::read(bag).with_context(|| format!("reading {}", bag.display()))?;
+            print!("{}", info(bag, &contents));
+            Ok(())
+        }
+        BagCommand::Recover { bag, out } => {
+            let summary = bag::recover(bag, out).with_context(|| format!("recovering {}", bag.display()))?;
+            let total: u64 = summary.counts.iter().sum();
+            println!("recovered {total} messages into {}", out.display());
+            Ok(())
+        }
+    }
+}
+
+fn stamp(ns: u64) -> String {
+    format!("{}.{:09}", ns / 1_000_000_000, ns % 1_000_000_000)
+}
+
+/// The `ros2 bag info` text and the episode summary.
+pub(crate) fn info(path: &Path, c: &BagContents) -> String {
+    use std::fmt::Write as _;
+    let file = bag::mcap_file(path).map(|p| p.display().to_string()).unwrap_or_default();
+    let size = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0);
+    let (start, end) = c.messages.iter().fold((u64::MAX, 0), |(a, b), m| (a.min(m.1), b.max(m.1)));
+    let (start, end) = if c.messages.is_empty() { (0, 0) } else { (start, end) };
+    let mut s = String::new();
+    let _ = writeln!(s, "Files:             {file}");
+    let _ = writeln!(s, "Bag size:          {:.1} KiB", size as f64 / 1024.0);
+    let _ = writeln!(s, "Storage id:        mcap");
+    let _ = writeln!(s, "Duration:          {}s", stamp(end - start));
+    let _ = writeln!(s, "Start:             {} (simulated time)", stamp(start));
+    let _ = writeln!(s, "End:               {} (simulated time)", stamp(end));
+    let _ = writeln!(s, "Messages:          {}", c.messages.len());
+    let width = c.topics.iter().map(|t| t.name.len()).max().unwrap_or(0);
+    for (i, t) in c.topics.iter().enumerate() {
+        let lead = if i == 0 { "Topic information: " } else { "                   " };
+        let _ = writeln!(
+            s,
+            "{lead}Topic: {:width$} | Type: {} | Count: {} | Serialization Format: cdr",
+            t.name, t.type_name, t.count
+        );
+    }
+    if !c.complete {
+        let _ = writeln!(
+            s,
+            "Torn:              the file ends before its summary; `perpetua bag recover` rewrites it"
+        );
+    }
+    // The episode: per UAV, from its telemetry and reward topics.
+    let mut uavs = Vec::new();
+    for (i, t) in c.topics.iter().enumerate() {
+        if let Some(rest) = t.name.strip_prefix("/uav_").and_then(|r| r.strip_suffix("/telemetry")) {
+            let uav: usize = rest.parse().unwrap_or(0);
+            let last = c
+                .messages
+                .iter()
+                .filter(|m| m.0 == i)
+                .filter_map(|m| perpetua_msgs::from_cdr::<LearningTelemetry>(&m.2).ok())
+                .max_by_key(|m| m.decisions);
+            let reward_topic = format!("/uav{uav}_reward_collected");
+            let pops = c.topics.iter().position(|t| t.name == reward_topic).map_or(0, |j| {
+                c.messages
+                    .iter()
+                    .filter(|m| m.0 == j && perpetua_msgs::from_cdr::<RewardCollected>(&m.2).is_ok())
+                    .count()
+            });
+            uavs.push((uav, last, pops));
+        }
+    }
+    uavs.sort_by_key(|u| u.0);
+    if !uavs.is_empty() {
+        let _ = writeln!(s, "\nEpisode:");
+        for (uav, last, pops) in uavs {
+            match last {
+                Some(m) => {
+                    let _ = writeln!(
+                        s,
+                        "  UAV {uav} ({}): pops {pops}, cumulative reward {:.3}, states visited {}, decisions {}",
+                        m.algorithm, m.cumulative_reward, m.states_visited, m.decisions
+                    );
+                }
+                None => {
+                    let _ = writeln!(s, "  UAV {uav}: pops {pops}, no decisions recorded");
+                }
+            }
+        }
+    }
+    s
+}
+
+/// The experiment's episodes with one bag each under `dir`:
+/// `<dir>/<algorithm>_<episode>`.
+pub(crate) fn run_with_bags(
+    config: &Config,
+    specs: &[EpisodeSpec],
+    threads: usize,
+    dir: &Path,
+    on_done: &(dyn Fn(&EpisodeResult) + Sync),
+) -> anyhow::Result<Vec<EpisodeResult>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    // Episode numbers within each algorithm, as in episodes.csv.
+    let mut names = Vec::new();
+    let mut seen = std::collections::HashMap::new();
+    for s in specs {
+        let k = seen.entry(s.algorithm).or_insert(0usize);
+        names.push(dir.join(format!("{}_{:02}", s.algorithm, k)));
+        *k += 1;
+    }
+    for n in &names {
+        if n.exists() {
+            return Err(anyhow!("{} exists already; give --bags a new or empty directory", n.display()));
+        }
+    }
+    let errors = Mutex::new(Vec::new());
+    let make = |i: usize, spec: &EpisodeSpec| {
+        let grid = config.world.grid.clone();
+        match BagRecorder::create(
+            &names[i],
+            grid,
+            config.world.bubbles.len(),
+            spec.starts.len(),
+            spec.algorithm,
+        ) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                errors.lock().expect("not poisoned").push(e.to_string());
+                None
+            }
+        }
+    };
+    let finish = |r: Option<BagRecorder>| {
+        if let Some(Err(e)) = r.map(BagRecorder::finish) {
+            errors.lock().expect("not poisoned").push(e.to_string());
+        }
+    };
+    let results = run_episodes_observed(config, specs, threads, &make, &finish, on_done);
+    let errors = errors.into_inner().expect("not poisoned");
+    if let Some(e) = errors.first() {
+        return Err(anyhow!("writing the bags: {e}"));
+    }
+    Ok(results)
+}

@@ -1,0 +1,171 @@
+//! Bags of the in-process engine read by independent readers (Python
+//! mcap + mcap-ros2-support, rosbags), and a torn bag streamed and repaired.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use perpetua_graph::bag;
+use perpetua_msgs::RosMessage;
+
+fn python() -> PathBuf {
+    match std::env::var("PERPETUA_PYTHON") {
+        Ok(p) => p.into(),
+        Err(_) => {
+            let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+            assert!(venv.exists(), "run `bash tests/run.sh`, which installs the Python readers into .venv");
+            venv
+        }
+    }
+}
+
+/// Every message of a bag decoded by the Rust types, as JSON lines.
+fn expected(bag_dir: &Path, limit: Option<usize>) -> String {
+    let contents = bag::read(bag_dir).unwrap();
+    let mut out = String::new();
+    for (topic, log_time, payload) in contents.messages.iter().take(limit.unwrap_or(usize::MAX)) {
+        let t = &contents.topics[*topic];
+        macro_rules! decode {
+            ($($ty:ty),*) => {
+                match t.type_name.as_str() {
+                    $(n if n == <$ty>::TYPE_NAME => serde_json::to_value(perpetua_msgs::from_cdr::<$ty>(payload).unwrap()).unwrap(),)*
+                    other => panic!("unexpected type {other}"),
+                }
+            };
+        }
+        use perpetua_msgs::{
+            geometry_msgs::msg::*, perpetua_msgs::msg::*, rosgraph_msgs::msg::Clock,
+            visualization_msgs::msg::MarkerArray,
+        };
+        let value = decode!(
+            Clock,
+            PoseStamped,
+            PointStamped,
+            UavState,
+            RewardCollected,
+            Bubbles,
+            MarkerArray,
+            LearningTelemetry
+        );
+        let _ =
+            writeln!(out, "{}", serde_json::json!({"topic": t.name, "log_time": log_time, "value": value}));
+    }
+    out
+}
+
+fn record(dir: &Path, duration: &str) -> PathBuf {
+    let out = Command::new(env!("CARGO_BIN_EXE_perpetua"))
+        .args(["--duration", duration, "--algorithms", "q_htn", "--quiet", "--set"])
+        .arg("experiment.start_points=[[-2.0, 0.0, 2.0], [-2.0, 1.0, 2.0]]")
+        .arg("--bags")
+        .arg(dir.join("bags"))
+        .arg("--out")
+        .arg(dir.join("results"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    dir.join("bags/q_htn_00")
+}
+
+fn check(bag_dir: &Path, expected: &str, mode: &str) -> String {
+    let file = bag_dir.parent().unwrap().join(format!("{mode}.jsonl"));
+    std::fs::write(&file, expected).unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let out = Command::new(python())
+        .arg(root.join("tests/python/check_bag.py"))
+        .arg(bag_dir)
+        .arg(&file)
+        .arg(mode)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    stdout
+}
+
+#[test]
+fn independent_readers_decode_every_message_of_a_recorded_bag() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag_dir = record(dir.path(), "12");
+    let meta = std::fs::read_to_string(bag_dir.join("metadata.yaml")).unwrap();
+    for key in [
+        "version: 9",
+        "storage_identifier: mcap",
+        "type_description_hash",
+        "custom_data",
+        "ros_distro",
+        "offered_qos_profiles",
+    ] {
+        assert!(meta.contains(key), "metadata.yaml lacks {key}");
+    }
+    let want = expected(&bag_dir, None);
+    let n = want.lines().count();
+    assert!(n > 1500, "{n} messages in 12 s");
+    let stdout = check(&bag_dir, &want, "complete");
+    assert!(stdout.contains(&format!("{} passed, 0 failed", n + 13)), "{stdout}");
+
+    // bag info: ros2 bag info's facts and the episode.
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_perpetua")).args(["bag", "info"]).arg(&bag_dir).output().unwrap();
+    let info = String::from_utf8_lossy(&out.stdout);
+    assert!(info.contains("Duration:          12.000000000s"), "{info}");
+    assert!(info.contains(&format!("Messages:          {n}")), "{info}");
+    assert!(
+        info.contains("Topic: /clock") && info.contains("Type: rosgraph_msgs/msg/Clock | Count: 600"),
+        "{info}"
+    );
+    assert!(info.contains("UAV 0 (q_htn): pops"), "{info}");
+}
+
+#[test]
+fn a_torn_bag_is_streamed_and_recovered() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag_dir = record(dir.path(), "60");
+    let full = bag::read(&bag_dir).unwrap();
+    assert!(full.complete);
+    // What a killed recorder leaves: the file cut in the middle of a chunk.
+    let file = bag::mcap_file(&bag_dir).unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+    let torn_dir = dir.path().join("torn");
+    std::fs::create_dir_all(&torn_dir).unwrap();
+    std::fs::write(torn_dir.join("torn_0.mcap"), &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let torn = bag::read(&torn_dir).unwrap();
+    assert!(!torn.complete);
+    // Everything before the torn chunk survives; the chunks are flushed
+    // every simulated second, so the torn one holds about a second at most.
+    let last = torn.messages.iter().map(|m| m.1).max().unwrap();
+    let before = full.messages.iter().filter(|m| m.1 < last).count();
+    assert!(torn.messages.len() >= before, "lost messages from before {last} ns");
+    let torn_chunk: Vec<u64> =
+        full.messages.iter().map(|m| m.1).filter(|&t| t >= last).take(torn.messages.len()).collect();
+    let cut_at = bytes.len() * 6 / 10;
+    assert!(cut_at > 0 && !torn_chunk.is_empty());
+    assert!(torn.messages.len() > full.messages.len() / 3);
+
+    let stdout = check(&torn_dir, &expected(&torn_dir, None), "torn");
+    assert!(stdout.contains(&format!("streamed {}", torn.messages.len())), "{stdout}");
+
+    let repaired = dir.path().join("repaired");
+    let out = Command::new(env!("CARGO_BIN_EXE_perpetua"))
+        .args(["bag", "recover"])
+        .arg(&torn_dir)
+        .arg(&repaired)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let fixed = bag::read(&repaired).unwrap();
+    assert!(fixed.complete);
+    assert_eq!(fixed.messages.len(), torn.messages.len());
+    let want = expected(&repaired, None);
+    let stdout = check(&repaired, &want, "complete");
+    assert!(stdout.contains(" passed, 0 failed"), "{stdout}");
+}
+
+#[test]
+fn the_sample_bag_in_bags_is_complete() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("bags/sample_q_htn");
+    let c = bag::read(&dir).unwrap();
+    assert!(c.complete);
+    assert_eq!(c.topics.len(), 13);
+    assert!(std::fs::read_to_string(dir.join("metadata.yaml")).unwrap().contains("version: 9"));
+}
