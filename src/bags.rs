@@ -28,6 +28,56 @@ pub(crate) enum BagCommand {
     },
 }
 
+#[derive(clap::Args, Debug)]
+pub(crate) struct RecordArgs {
+    /// The new bag directory (default: bags/record_<unix seconds>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Only these topics (default: every topic of the graph).
+    #[arg(long, value_delimiter = ',', value_name = "TOPICS")]
+    topics: Option<Vec<String>>,
+    /// UAVs in the graph.
+    #[arg(long, default_value_t = 2)]
+    uavs: usize,
+}
+
+#[derive(clap::Args, Debug)]
+pub(crate) struct ReplayArgs {
+    /// The bag directory (or .mcap file).
+    bag: PathBuf,
+    /// Playback rate: 2.0 plays twice as fast.
+    #[arg(long, default_value_t = 1.0)]
+    rate: f64,
+    /// Only these topics.
+    #[arg(long, value_delimiter = ',', value_name = "TOPICS")]
+    topics: Option<Vec<String>>,
+    /// Also publish /clock from the bag's times (when the bag has no /clock of its own).
+    #[arg(long)]
+    clock: bool,
+}
+
+/// The default place of a new recording.
+pub(crate) fn default_bag_dir(prefix: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    PathBuf::from("bags").join(format!("{prefix}_{secs}"))
+}
+
+pub(crate) fn record(args: &RecordArgs) -> anyhow::Result<()> {
+    let dir = args.out.clone().unwrap_or_else(|| default_bag_dir("record"));
+    let stop = perpetua_ros::bag_nodes::stop_on_signals()?;
+    eprintln!("perpetua record: recording into {}; SIGINT or SIGTERM finishes the bag", dir.display());
+    let summary = perpetua_ros::bag_nodes::record(&dir, args.uavs, args.topics.as_deref(), &stop)?;
+    let total: u64 = summary.counts.iter().sum();
+    eprintln!("perpetua record: {total} messages in {}", dir.display());
+    Ok(())
+}
+
+pub(crate) fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
+    let sent = perpetua_ros::bag_nodes::replay(&args.bag, args.rate, args.topics.as_deref(), args.clock)?;
+    eprintln!("perpetua replay: published {sent} messages");
+    Ok(())
+}
+
 pub(crate) fn run(command: &BagCommand) -> anyhow::Result<()> {
     match command {
         BagCommand::Info { bag } => {

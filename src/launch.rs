@@ -36,6 +36,12 @@ pub(crate) struct LaunchArgs {
     /// Which start set of the configuration (0: the first ordered pair).
     #[arg(long, value_name = "K", default_value_t = 0)]
     start_set: usize,
+    /// Record the episode into this new bag directory (default: bags/launch_<unix seconds>).
+    #[arg(long, value_name = "DIR", conflicts_with = "no_record")]
+    record: Option<PathBuf>,
+    /// Do not record the episode.
+    #[arg(long)]
+    no_record: bool,
     /// Service mapping of the nodes: enhanced (Fast DDS, Jazzy's default) or cyclone.
     #[arg(long, default_value = "enhanced")]
     service_mapping: String,
@@ -299,9 +305,33 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         std::env::var("ROS_DOMAIN_ID").unwrap_or_else(|_| "0".into())
     );
     let started = Instant::now();
+    let mut recorder = if args.no_record {
+        None
+    } else {
+        let dir = args.record.clone().unwrap_or_else(|| crate::bags::default_bag_dir("launch"));
+        eprintln!("perpetua launch: recording into {}", dir.display());
+        let exe = std::env::current_exe().context("finding the perpetua executable")?;
+        let child = Command::new(exe)
+            .arg("record")
+            .arg("--out")
+            .arg(&dir)
+            .arg("--uavs")
+            .arg(starts.len().to_string())
+            .spawn()
+            .context("starting the recorder")?;
+        // The recorder's readers should match before the first tick.
+        std::thread::sleep(Duration::from_millis(500));
+        Some(Running { name: "recorder".into(), child })
+    };
     let mut nodes = spawn(&node_commands(&episode), None, false)?;
     let outcome = supervise(&mut nodes, &stop, || {});
     stop_all(&mut nodes);
+    // The recorder last, so that it has the nodes' last messages.
+    if let Some(r) = recorder.take() {
+        std::thread::sleep(Duration::from_millis(300));
+        let mut r = [r];
+        stop_all(&mut r);
+    }
     match outcome? {
         true => eprintln!(
             "perpetua launch: episode complete after {:.1} s of wall time",

@@ -45,6 +45,10 @@ enum Command {
     /// Inspect or repair a bag.
     #[command(subcommand)]
     Bag(bags::BagCommand),
+    /// Record the graph's topics over DDS into a rosbag2 MCAP bag until SIGINT or SIGTERM.
+    Record(bags::RecordArgs),
+    /// Publish a bag's messages onto DDS with their original timing.
+    Replay(bags::ReplayArgs),
     /// Run one node program: physics, action_server or uav_controller, with --ros-args.
     Node {
         /// physics, action_server or uav_controller.
@@ -154,7 +158,7 @@ fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
             Some(dir) => bags::run_with_bags(&config, &specs, args.jobs, dir, &|_| bar.inc(1))?,
         },
         EngineKind::Dds if args.bags.is_some() => {
-            anyhow::bail!("--bags records the in-process engine's episodes; with --engine dds use perpetua record (not built yet)")
+            anyhow::bail!("--bags records the in-process engine's episodes; with --engine dds, run perpetua record beside it")
         }
         EngineKind::Dds => {
             let sets = [args.config.set.clone(), args.extra_sets()?].concat();
@@ -188,6 +192,8 @@ fn main() -> ExitCode {
         Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Launch(args)) => launch::run(args),
         Some(Command::Bag(command)) => bags::run(command),
+        Some(Command::Record(args)) => bags::record(args),
+        Some(Command::Replay(args)) => bags::replay(args),
         Some(Command::Node { name, args }) => return perpetua::node_main(name, args.clone()),
     };
     match result {

@@ -42,7 +42,22 @@ fn an_episode_over_dds_moves_learns_pops_and_relapses() {
     let t = node.create_topic(&name("/bubbles"), message_type_name::<Bubbles>(), &keep_all()).unwrap();
     let bubbles_sub = node.create_subscription::<Bubbles>(&t, Some(keep_all())).unwrap();
 
-    let mut launch = start(domain, &["launch", "--duration", "40", "--rtf", "5", "--algorithm", "q_htn"]);
+    let bags = tempfile::tempdir().unwrap();
+    let bag_dir = bags.path().join("episode");
+    let mut launch = start(
+        domain,
+        &[
+            "launch",
+            "--duration",
+            "40",
+            "--rtf",
+            "5",
+            "--algorithm",
+            "q_htn",
+            "--record",
+            bag_dir.to_str().unwrap(),
+        ],
+    );
     let (mut tel, mut rew, mut bub) = (vec![vec![], vec![]], vec![vec![], vec![]], vec![]);
     let deadline = Instant::now() + Duration::from_secs(60);
     let status = loop {
@@ -94,6 +109,19 @@ fn an_episode_over_dds_moves_learns_pops_and_relapses() {
         if let Some(b) = back {
             assert!(seconds(&b.header.stamp) + 1e-6 >= t_pop + 3.0, "{} back too soon", r.bubble_name);
         }
+    }
+    // The recorder started by the launch has every reward message too.
+    let recorded = perpetua_graph::bag::read(&bag_dir).unwrap();
+    assert!(recorded.complete, "the launch finished its bag");
+    for (u, observed) in rew.iter().enumerate() {
+        let topic = recorded.topics.iter().position(|t| t.name == format!("/uav{u}_reward_collected"));
+        let in_bag: Vec<RewardCollected> = recorded
+            .messages
+            .iter()
+            .filter(|m| Some(m.0) == topic)
+            .map(|m| perpetua_msgs::from_cdr(&m.2).unwrap())
+            .collect();
+        assert_eq!(&in_bag, observed, "UAV {u}'s rewards in the bag");
     }
     let relapsed = rew.iter().flatten().filter(|r| {
         let t_pop = seconds(&r.header.stamp);
@@ -151,7 +179,7 @@ fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_
 fn the_launcher_says_which_node_died() {
     let domain = domain(2);
     let child = std::process::Command::new(perpetua())
-        .args(["launch", "--duration", "300", "--rtf", "1"])
+        .args(["launch", "--duration", "300", "--rtf", "1", "--no-record"])
         .env("ROS_DOMAIN_ID", domain.to_string())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -207,12 +235,23 @@ fn nodes_started_from_the_params_file_run_an_episode() {
     let _c0 = with("uav_controller", "uav_controller_0", &[]);
     let _c1 = with("uav_controller", "uav_controller_1", &[]);
     let mut physics = with("physics", "physics", &["-p", "real_time_factor:=8.0", "-p", "duration_s:=24.0"]);
-    let status = physics.0.wait().unwrap();
+    // Readers are polled all along: a ros2-client reader left alone for
+    // seconds was seen to lose samples.
+    let mut seen = [Vec::new(), Vec::new()];
+    let status = loop {
+        for (u, sub) in subs.iter().enumerate() {
+            drain(sub, &mut seen[u]);
+        }
+        if let Some(status) = physics.0.try_wait().unwrap() {
+            break status;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
     assert!(status.success());
     std::thread::sleep(Duration::from_millis(300));
     for (u, sub) in subs.iter().enumerate() {
-        let mut seen = Vec::new();
-        drain(sub, &mut seen);
+        let seen = &mut seen[u];
+        drain(sub, seen);
         assert!(seen.len() >= 4, "UAV {u}: {} decisions", seen.len());
         assert!(seen.iter().all(|m| m.algorithm == "q_htn"), "from params.yaml");
     }
@@ -227,4 +266,77 @@ fn the_ros_2_launch_file_is_valid_python() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn a_killed_recorder_leaves_a_readable_bag_that_recover_completes() {
+    let domain = domain(4);
+    let dir = tempfile::tempdir().unwrap();
+    let bag_dir = dir.path().join("live");
+    let mut recorder = start(domain, &["record", "--out", bag_dir.to_str().unwrap(), "--uavs", "1"]);
+    let _physics =
+        node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]", "-p", "real_time_factor:=1.0"]);
+    std::thread::sleep(Duration::from_secs(4));
+    let killed_at =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
+    unsafe { libc::kill(recorder.0.id() as i32, libc::SIGKILL) };
+    let _ = recorder.0.wait();
+    let torn = perpetua_graph::bag::read(&bag_dir).unwrap();
+    assert!(!torn.complete, "killed before it finished");
+    let clock = torn.topics.iter().position(|t| t.name == "/clock").expect("/clock recorded");
+    let last = torn.messages.iter().filter(|m| m.0 == clock).map(|m| m.1).max().unwrap();
+    // Chunks are flushed every second: at most about a second is lost.
+    assert!(killed_at - last < 1_600_000_000, "lost {} ms", (killed_at - last) / 1_000_000);
+    let repaired = dir.path().join("repaired");
+    let out = std::process::Command::new(perpetua())
+        .args(["bag", "recover"])
+        .arg(&bag_dir)
+        .arg(&repaired)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let fixed = perpetua_graph::bag::read(&repaired).unwrap();
+    assert!(fixed.complete && fixed.messages.len() == torn.messages.len());
+}
+
+#[test]
+fn a_replayed_bag_reaches_a_live_subscriber_with_the_same_messages() {
+    let domain = domain(5);
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bags/sample_q_htn");
+    let recorded = perpetua_graph::bag::read(&sample).unwrap();
+    let mut node = test_node(domain, "replay_listener");
+    let t = node
+        .create_topic(&name("/uav_0/telemetry"), message_type_name::<LearningTelemetry>(), &keep_all())
+        .unwrap();
+    let telemetry = node.create_subscription::<LearningTelemetry>(&t, Some(keep_all())).unwrap();
+    let t = node.create_topic(&name("/bubbles"), message_type_name::<Bubbles>(), &keep_all()).unwrap();
+    let bubbles = node.create_subscription::<Bubbles>(&t, Some(keep_all())).unwrap();
+    let mut replay = start(domain, &["replay", sample.to_str().unwrap(), "--rate", "8"]);
+    let (mut got_t, mut got_b) = (Vec::new(), Vec::new());
+    let status = loop {
+        drain(&telemetry, &mut got_t);
+        drain(&bubbles, &mut got_b);
+        if let Some(status) = replay.0.try_wait().unwrap() {
+            break status;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert!(status.success());
+    drain(&telemetry, &mut got_t);
+    drain(&bubbles, &mut got_b);
+    let of = |topic: &str| recorded.topics.iter().position(|t| t.name == topic).unwrap();
+    let want_t: Vec<LearningTelemetry> = recorded
+        .messages
+        .iter()
+        .filter(|m| m.0 == of("/uav_0/telemetry"))
+        .map(|m| perpetua_msgs::from_cdr(&m.2).unwrap())
+        .collect();
+    let want_b: Vec<Bubbles> = recorded
+        .messages
+        .iter()
+        .filter(|m| m.0 == of("/bubbles"))
+        .map(|m| perpetua_msgs::from_cdr(&m.2).unwrap())
+        .collect();
+    assert_eq!(got_t, want_t);
+    assert_eq!(got_b, want_b);
 }

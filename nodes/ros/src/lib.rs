@@ -8,6 +8,7 @@
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod action_server_node;
+pub mod bag_nodes;
 pub mod bench;
 pub mod controller_node;
 pub mod graph;

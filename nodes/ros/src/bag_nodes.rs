@@ -1,0 +1,228 @@
+//! `perpetua record` and `perpetua replay`: the graph's topics to and from
+//! rosbag2 MCAP bags over DDS. The recorder subscribes to every topic of
+//! the graph with the QoS its publishers offer (deep readers, so nothing
+//! is dropped), stamps each message with its receive time as rosbag2 does,
+//! flushes a chunk every second and finishes the bag on SIGINT or SIGTERM.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{anyhow, Context as _};
+use perpetua_graph::bag::{self, BagSummary, BagWriter, TopicSpec};
+use perpetua_graph::recorder::graph_topics;
+use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
+use perpetua_msgs::perpetua_msgs::msg::{Bubbles, LearningTelemetry, RewardCollected, UavState};
+use perpetua_msgs::ros2::message_type_name;
+use perpetua_msgs::rosgraph_msgs::msg::Clock;
+use perpetua_msgs::visualization_msgs::msg::MarkerArray;
+use perpetua_msgs::{from_cdr, to_cdr, RosMessage};
+use ros2_client::qos::{Durability, History};
+use ros2_client::{Name, Node, NodeName, NodeOptions, QosProfile};
+
+use crate::graph::time;
+
+fn qos_of(t: &TopicSpec, reader: bool) -> QosProfile {
+    let durability = if t.qos.transient_local { Durability::TransientLocal } else { Durability::Volatile };
+    let depth = if reader { 100_000 } else { t.qos.depth as usize };
+    QosProfile::publisher_default().durability(durability).history(History::KeepLast { depth })
+}
+
+/// A subscription that hands back CDR payloads whatever its type.
+trait RawReader {
+    fn take_payload(&self) -> Option<Result<Vec<u8>, String>>;
+}
+
+impl<M: RosMessage + 'static> RawReader for ros2_client::Subscription<M> {
+    fn take_payload(&self) -> Option<Result<Vec<u8>, String>> {
+        match self.take() {
+            Ok(Some((m, _))) => Some(to_cdr(&m).map_err(|e| e.to_string())),
+            Ok(None) => None,
+            Err(e) => Some(Err(format!("{e:?}"))),
+        }
+    }
+}
+
+/// A publisher that takes CDR payloads whatever its type.
+trait RawWriter {
+    fn publish_payload(&self, payload: &[u8]) -> Result<(), String>;
+}
+
+impl<M: RosMessage + 'static> RawWriter for ros2_client::Publisher<M> {
+    fn publish_payload(&self, payload: &[u8]) -> Result<(), String> {
+        let m = from_cdr::<M>(payload).map_err(|e| e.to_string())?;
+        self.publish(m).map_err(|e| format!("{e:?}"))
+    }
+}
+
+fn node(name: &str) -> anyhow::Result<Node> {
+    let context = crate::runtime::context()?;
+    Ok(context.new_node(NodeName::new("/", name).expect("a valid name"), NodeOptions::new())?)
+}
+
+/// Records the graph's topics for `uavs` UAVs into the new bag `dir` until
+/// `stop` is set, then finishes the bag.
+pub fn record(
+    dir: &Path,
+    uavs: usize,
+    topics: Option<&[String]>,
+    stop: &AtomicBool,
+) -> anyhow::Result<BagSummary> {
+    let mut specs = graph_topics(uavs);
+    if let Some(only) = topics {
+        specs.retain(|t| only.contains(&t.name));
+        if specs.is_empty() {
+            return Err(anyhow!("none of the topics {only:?} is a topic of the graph"));
+        }
+    }
+    let mut node = node("perpetua_record")?;
+    let mut readers: Vec<Box<dyn RawReader>> = Vec::new();
+    for t in &specs {
+        let name = Name::parse(&t.name).map_err(|e| anyhow!("{e:?}"))?;
+        let qos = qos_of(t, true);
+        macro_rules! sub {
+            ($ty:ty) => {{
+                let topic = node.create_topic(&name, message_type_name::<$ty>(), &qos)?;
+                Box::new(node.create_subscription::<$ty>(&topic, Some(qos.clone()))?) as Box<dyn RawReader>
+            }};
+        }
+        let reader = match t.type_name.as_str() {
+            n if n == Clock::TYPE_NAME => sub!(Clock),
+            n if n == PoseStamped::TYPE_NAME => sub!(PoseStamped),
+            n if n == PointStamped::TYPE_NAME => sub!(PointStamped),
+            n if n == UavState::TYPE_NAME => sub!(UavState),
+            n if n == RewardCollected::TYPE_NAME => sub!(RewardCollected),
+            n if n == Bubbles::TYPE_NAME => sub!(Bubbles),
+            n if n == MarkerArray::TYPE_NAME => sub!(MarkerArray),
+            n if n == LearningTelemetry::TYPE_NAME => sub!(LearningTelemetry),
+            other => return Err(anyhow!("no reader for type {other}")),
+        };
+        readers.push(reader);
+    }
+    let mut writer = BagWriter::create(dir, specs.clone())?;
+    let mut warned = 0;
+    while !stop.load(Ordering::SeqCst) {
+        let mut idle = true;
+        for (i, r) in readers.iter().enumerate() {
+            while let Some(payload) = r.take_payload() {
+                idle = false;
+                match payload {
+                    Ok(p) => {
+                        let now =
+                            SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+                        writer.write(i, now, &p)?;
+                    }
+                    Err(e) => {
+                        if warned < 10 {
+                            eprintln!(
+                                "[Warn] [/perpetua_record]: dropped a malformed sample on {}: {e}",
+                                specs[i].name
+                            );
+                            warned += 1;
+                        }
+                        break;
+                    }
+                }
+            }
+        }
+        if idle {
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+    Ok(writer.finish()?)
+}
+
+/// Publishes a bag's messages onto DDS with their original timing scaled
+/// by `rate` (2.0: twice as fast), only `topics` if given; with `clock`,
+/// also `/clock` from the bag's times when the bag has none of its own.
+pub fn replay(bag_dir: &Path, rate: f64, topics: Option<&[String]>, clock: bool) -> anyhow::Result<usize> {
+    if !(rate > 0.0 && rate.is_finite()) {
+        return Err(anyhow!("--rate {rate} must be a positive number"));
+    }
+    let contents = bag::read(bag_dir).with_context(|| format!("reading {}", bag_dir.display()))?;
+    let mut node = node("perpetua_replay")?;
+    let specs =
+        graph_topics(contents.topics.iter().filter(|t| t.name.ends_with("/telemetry")).count().max(1));
+    let mut writers: BTreeMap<usize, Box<dyn RawWriter>> = BTreeMap::new();
+    for (i, t) in contents.topics.iter().enumerate() {
+        if topics.is_some_and(|only| !only.contains(&t.name)) {
+            continue;
+        }
+        let spec = specs.iter().find(|s| s.name == t.name).cloned().unwrap_or(TopicSpec {
+            name: t.name.clone(),
+            type_name: t.type_name.clone(),
+            schema: String::new(),
+            qos: perpetua_graph::bag::Qos { transient_local: false, depth: 10 },
+        });
+        let name = Name::parse(&t.name).map_err(|e| anyhow!("{e:?}"))?;
+        let qos = qos_of(&spec, false);
+        macro_rules! publ {
+            ($ty:ty) => {{
+                let topic = node.create_topic(&name, message_type_name::<$ty>(), &qos)?;
+                Box::new(node.create_publisher::<$ty>(&topic, Some(qos.clone()))?) as Box<dyn RawWriter>
+            }};
+        }
+        let w = match t.type_name.as_str() {
+            n if n == Clock::TYPE_NAME => publ!(Clock),
+            n if n == PoseStamped::TYPE_NAME => publ!(PoseStamped),
+            n if n == PointStamped::TYPE_NAME => publ!(PointStamped),
+            n if n == UavState::TYPE_NAME => publ!(UavState),
+            n if n == RewardCollected::TYPE_NAME => publ!(RewardCollected),
+            n if n == Bubbles::TYPE_NAME => publ!(Bubbles),
+            n if n == MarkerArray::TYPE_NAME => publ!(MarkerArray),
+            n if n == LearningTelemetry::TYPE_NAME => publ!(LearningTelemetry),
+            other => {
+                eprintln!("replay: skipping {} of type {other}, which perpetua does not know", t.name);
+                continue;
+            }
+        };
+        writers.insert(i, w);
+    }
+    let own_clock = clock && !contents.topics.iter().any(|t| t.name == "/clock");
+    let clock_pub = if own_clock {
+        let qos = QosProfile::publisher_default()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 10 });
+        let topic =
+            node.create_topic(&Name::parse("/clock").expect("valid"), message_type_name::<Clock>(), &qos)?;
+        Some(node.create_publisher::<Clock>(&topic, Some(qos))?)
+    } else {
+        None
+    };
+    // Let subscribers discover and match this participant before the first
+    // message (as ros2 bag play's --delay would).
+    std::thread::sleep(Duration::from_millis(2000));
+    let mut messages = contents.messages.clone();
+    messages.sort_by_key(|m| m.1);
+    let t0 = messages.first().map_or(0, |m| m.1);
+    let start = Instant::now();
+    let mut sent = 0;
+    for (topic, t, payload) in &messages {
+        let Some(w) = writers.get(topic) else { continue };
+        let due = Duration::from_nanos(((t - t0) as f64 / rate) as u64);
+        if let Some(wait) = due.checked_sub(start.elapsed()) {
+            std::thread::sleep(wait);
+        }
+        if let Some(c) = &clock_pub {
+            let _ = c.publish(Clock { clock: time(*t as f64 * 1e-9) });
+        }
+        w.publish_payload(payload)
+            .map_err(|e| anyhow!("publishing on {}: {e}", contents.topics[*topic].name))?;
+        sent += 1;
+    }
+    // Reliable, partly transient-local writers: stay a while so that the
+    // last samples are delivered and late readers get the latched ones.
+    std::thread::sleep(Duration::from_millis(2000));
+    Ok(sent)
+}
+
+/// A flag set on SIGINT and SIGTERM.
+pub fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .context("installing the signal handler")?;
+    Ok(stop)
+}
