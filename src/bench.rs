@@ -202,6 +202,52 @@ pub(crate) fn run(args: &BenchArgs) -> anyhow::Result<()> {
     println!();
     planner(&config, args.repeats);
     proximity(args.max_bubbles, args.repeats);
+    bags(&config, args.repeats)?;
+    Ok(())
+}
+
+/// One episode recorded to a bag: the writer's throughput and the bag's
+/// size per simulated second, against the same episode unrecorded.
+fn bags(config: &Config, repeats: usize) -> anyhow::Result<()> {
+    use perpetua_engine::{Engine, EpisodeSpec, NoObserver};
+    use perpetua_graph::recorder::BagRecorder;
+    let spec = EpisodeSpec { algorithm: Algorithm::QHtn, starts: config.start_sets()[0].clone() };
+    let plain = time_it(repeats, || {
+        black_box(Engine::new(config, spec.clone()).run(&mut NoObserver));
+    });
+    let dir = std::env::temp_dir().join(format!("perpetua-bench-bags-{}", std::process::id()));
+    let mut messages = 0u64;
+    let mut bytes = 0u64;
+    let recorded = time_it(repeats, || {
+        let _ = std::fs::remove_dir_all(&dir);
+        let grid = config.world.grid.clone();
+        let mut rec = Some(
+            BagRecorder::create(&dir, grid, config.world.bubbles.len(), spec.starts.len(), spec.algorithm)
+                .expect("a bag in the temporary directory"),
+        );
+        Engine::new(config, spec.clone()).run(&mut rec);
+        let summary = rec.take().expect("made").finish().expect("finished");
+        messages = summary.counts.iter().sum();
+        bytes = std::fs::read_dir(&dir)
+            .expect("the bag")
+            .filter_map(|e| e.ok())
+            .filter_map(|e| e.metadata().ok())
+            .map(|m| m.len())
+            .sum();
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+    let writer_s = (recorded - plain).max(1e-9);
+    println!(
+        "\nBags: one {} s q_htn episode recorded in process (zstd chunks, flushed every simulated second):\n",
+        config.duration_s
+    );
+    println!("| messages | bag bytes | bytes / simulated s | episode wall s, unrecorded | recorded | recorder messages / s |");
+    println!("|---|---|---|---|---|---|");
+    println!(
+        "| {messages} | {bytes} | {:.0} | {plain:.4} | {recorded:.4} | {:.0} |",
+        bytes as f64 / config.duration_s,
+        messages as f64 / writer_s
+    );
     Ok(())
 }
 

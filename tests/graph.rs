@@ -297,6 +297,16 @@ fn a_killed_recorder_leaves_a_readable_bag_that_recover_completes() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let fixed = perpetua_graph::bag::read(&repaired).unwrap();
     assert!(fixed.complete && fixed.messages.len() == torn.messages.len());
+
+    // SIGTERM (and SIGINT, which the launch sends) finish the bag properly.
+    let term_dir = dir.path().join("terminated");
+    let mut recorder = start(domain, &["record", "--out", term_dir.to_str().unwrap(), "--uavs", "1"]);
+    std::thread::sleep(Duration::from_secs(2));
+    unsafe { libc::kill(recorder.0.id() as i32, libc::SIGTERM) };
+    assert!(recorder.0.wait().unwrap().success());
+    let finished = perpetua_graph::bag::read(&term_dir).unwrap();
+    assert!(finished.complete && !finished.messages.is_empty());
+    assert!(term_dir.join("metadata.yaml").is_file());
 }
 
 #[test]
