@@ -7,11 +7,11 @@ use perpetua_msgs::builtin_interfaces::msg::Time;
 use perpetua_msgs::geometry_msgs::msg::Point;
 use perpetua_msgs::geometry_msgs::msg::{Pose, Quaternion, Vector3};
 use perpetua_msgs::perpetua_msgs::msg::UavState as UavStateMsg;
-use perpetua_msgs::perpetua_msgs::msg::{Bubble, Bubbles, LearningTelemetry};
+use perpetua_msgs::perpetua_msgs::msg::{Bubble, Bubbles, LearningTelemetry, RewardCollected};
 use perpetua_msgs::std_msgs::msg::ColorRGBA;
 use perpetua_msgs::std_msgs::msg::Header;
 use perpetua_msgs::visualization_msgs::msg::{Marker, MarkerArray};
-use perpetua_world::{Cell, Direction, Grid, TimeReward, UavState, World};
+use perpetua_world::{ActionServer, Cell, Direction, Grid, Pop, StateSpace, TimeReward, UavState, World};
 
 /// The frame every position is in.
 pub const WORLD_FRAME: &str = "map";
@@ -133,6 +133,52 @@ pub fn markers(world: &World, positions: &[Point3<f64>], t: f64) -> MarkerArray 
         ));
     }
     MarkerArray { markers }
+}
+
+/// The reward message of a pop, with the UAV's running total.
+pub fn reward_message(server: &ActionServer, pop: &Pop, t: f64) -> RewardCollected {
+    let b = &server.world().bubbles()[pop.bubble];
+    RewardCollected {
+        header: header(t),
+        uav_id: pop.uav as u32,
+        bubble_name: b.name.clone(),
+        bubble_position: point(&b.position),
+        reward: 1,
+        total: server.pops()[pop.uav],
+    }
+}
+
+/// UAV `uav`'s state message now: its 7-field state, move and collisions.
+pub fn state_update(
+    server: &ActionServer,
+    space: &StateSpace,
+    uav: usize,
+    t: f64,
+    positions: &[Point3<f64>],
+) -> UavStateMsg {
+    let grid = &server.world().config().grid;
+    let state = server.state_of(uav, t, positions);
+    let target = server.active_move(uav).map(|m| m.target);
+    let mut msg = state_message(grid, uav, t, &positions[uav], &state, space.index(&state), target);
+    msg.collisions = server.world().uav_collisions()[uav];
+    msg
+}
+
+/// Whether a state message is due: the first, one whose fields changed
+/// (all but the measured position), or `period` after the last one.
+pub fn state_due(last: Option<&(f64, UavStateMsg)>, msg: &UavStateMsg, t: f64, period: f64) -> bool {
+    match last {
+        None => true,
+        Some((lt, last)) => {
+            last.waypoint != msg.waypoint
+                || last.time_rewards != msg.time_rewards
+                || last.direction != msg.direction
+                || last.moving != msg.moving
+                || last.target != msg.target
+                || last.collisions != msg.collisions
+                || t - lt + 1e-9 >= period
+        }
+    }
 }
 
 /// One decision's learning telemetry.

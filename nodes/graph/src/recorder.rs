@@ -17,8 +17,8 @@ use perpetua_world::{ActionServer, Grid, LawsOutcome, StateSpace};
 
 use crate::bag::{BagError, BagSummary, BagWriter, Qos, TopicSpec};
 use crate::messages::{
-    bubbles, header, markers, point, reward_topic, state_message, state_topic, telemetry_message, time,
-    uav_topic, EVENT_DEPTH,
+    bubbles, header, markers, point, reward_message, reward_topic, state_due, state_topic, state_update,
+    telemetry_message, time, uav_topic, EVENT_DEPTH,
 };
 
 const STREAM: Qos = Qos { transient_local: false, depth: 10 };
@@ -47,7 +47,6 @@ pub fn graph_topics(uavs: usize) -> Vec<TopicSpec> {
 /// Records an engine episode into a bag.
 pub struct BagRecorder {
     writer: BagWriter,
-    grid: Grid,
     space: StateSpace,
     algorithm: Algorithm,
     last_states: Vec<Option<(f64, UavStateMsg)>>,
@@ -72,7 +71,6 @@ impl BagRecorder {
         Ok(Self {
             writer: BagWriter::create(dir, graph_topics(uavs))?,
             space: StateSpace::new(&grid, bubbles).expect("checked by the config loader"),
-            grid,
             algorithm,
             last_states: vec![None; uavs],
             next_bubbles: 0.0,
@@ -112,15 +110,7 @@ impl EpisodeObserver for BagRecorder {
 
     fn on_laws(&mut self, t: f64, positions: &[Point3<f64>], outcome: &LawsOutcome, server: &ActionServer) {
         for pop in &outcome.pops {
-            let b = &server.world().bubbles()[pop.bubble];
-            let msg = RewardCollected {
-                header: header(t),
-                uav_id: pop.uav as u32,
-                bubble_name: b.name.clone(),
-                bubble_position: point(&b.position),
-                reward: 1,
-                total: server.pops()[pop.uav],
-            };
+            let msg = reward_message(server, pop, t);
             self.put(3 + 5 * pop.uav + 3, t, &msg);
         }
         let changed = !outcome.pops.is_empty() || !outcome.relapses.is_empty();
@@ -137,23 +127,8 @@ impl EpisodeObserver for BagRecorder {
             self.next_markers = t + 0.1;
         }
         for u in 0..positions.len() {
-            let state = server.state_of(u, t, positions);
-            let target = server.active_move(u).map(|m| m.target);
-            let mut msg =
-                state_message(&self.grid, u, t, &positions[u], &state, self.space.index(&state), target);
-            msg.collisions = server.world().uav_collisions()[u];
-            let due = match &self.last_states[u] {
-                None => true,
-                Some((lt, last)) => {
-                    last.waypoint != msg.waypoint
-                        || last.time_rewards != msg.time_rewards
-                        || last.direction != msg.direction
-                        || last.moving != msg.moving
-                        || last.collisions != msg.collisions
-                        || t - lt + 1e-9 >= 0.1
-                }
-            };
-            if due {
+            let msg = state_update(server, &self.space, u, t, positions);
+            if state_due(self.last_states[u].as_ref(), &msg, t, 0.1) {
                 self.put(3 + 5 * u + 2, t, &msg);
                 self.last_states[u] = Some((t, msg));
             }

@@ -246,16 +246,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             }
             let laws = core.apply_laws(t, &positions);
             for pop in &laws.pops {
-                let b = &core.world().bubbles()[pop.bubble];
-                let msg = RewardCollected {
-                    header: header(t),
-                    uav_id: pop.uav as u32,
-                    bubble_name: b.name.clone(),
-                    bubble_position: point(&b.position),
-                    reward: 1,
-                    total: core.pops()[pop.uav],
-                };
-                let _ = reward_pubs[pop.uav].publish(msg);
+                let _ = reward_pubs[pop.uav].publish(perpetua_graph::messages::reward_message(&core, pop, t));
             }
             bubbles_dirty |= !laws.pops.is_empty() || !laws.relapses.is_empty();
             for uav in 0..n {
@@ -432,24 +423,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         // State, bubbles and markers.
         if now >= 0.0 {
             for uav in 0..n {
-                let state = core.state_of(uav, now, &positions);
-                let target = core.active_move(uav).map(|m| m.target);
-                let mut msg =
-                    state_message(&grid, uav, now, &positions[uav], &state, space.index(&state), target);
-                msg.collisions = core.world().uav_collisions()[uav];
-                let due = match &last_state[uav] {
-                    None => true,
-                    Some((t, last)) => {
-                        let changed = last.waypoint != msg.waypoint
-                            || last.time_rewards != msg.time_rewards
-                            || last.direction != msg.direction
-                            || last.moving != msg.moving
-                            || last.target != msg.target
-                            || last.collisions != msg.collisions;
-                        changed || now - t + 1e-9 >= state_period
-                    }
-                };
-                if due {
+                let msg = perpetua_graph::messages::state_update(&core, &space, uav, now, &positions);
+                if perpetua_graph::messages::state_due(last_state[uav].as_ref(), &msg, now, state_period) {
                     let _ = state_pubs[uav].publish(msg.clone());
                     last_state[uav] = Some((now, msg));
                 }
