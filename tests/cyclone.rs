@@ -1,0 +1,101 @@
+//! Cyclone DDS (Python cyclonedds, types generated from msgs/) as an
+//! independent ROS 2 peer of the graph, on loopback: it decodes the state
+//! and reward topics, and the physics follows the /clock it publishes.
+
+mod common;
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use common::*;
+
+/// The loopback-only Cyclone configuration of ROS2-NOTES.md.
+const CYCLONE_LOOPBACK: &str = r#"<CycloneDDS xmlns="https://cdds.io/config"><Domain Id="any">
+  <General><Interfaces><NetworkInterface name="lo"/></Interfaces>
+    <AllowMulticast>false</AllowMulticast></General>
+  <Discovery><ParticipantIndex>auto</ParticipantIndex>
+    <MaxAutoParticipantIndex>20</MaxAutoParticipantIndex>
+    <Peers><Peer Address="127.0.0.1"/></Peers></Discovery>
+</Domain></CycloneDDS>"#;
+
+fn python() -> PathBuf {
+    match std::env::var("PERPETUA_PYTHON") {
+        Ok(p) => p.into(),
+        Err(_) => {
+            let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+            assert!(venv.exists(), "run `bash tests/run.sh`, which installs cyclonedds into .venv");
+            venv
+        }
+    }
+}
+
+fn peer(domain: u16, mode: &str, seconds: &str, config: &std::path::Path) -> Output {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    Command::new(python())
+        .arg(root.join("tests/python/cyclone_peer.py"))
+        .arg(root.join("msgs"))
+        .args([mode, seconds])
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("CYCLONEDDS_URI", format!("file://{}", config.display()))
+        .output()
+        .expect("python runs")
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("the peer prints JSON")
+}
+
+#[test]
+fn a_cyclone_peer_decodes_the_state_and_reward_topics() {
+    let domain = domain(0);
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("cyclone.xml");
+    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
+    let _launch = start(domain, &["launch", "--duration", "40", "--rtf", "4", "--no-record"]);
+    let got = json(&peer(domain, "listen", "9", &config));
+    for u in 0..2 {
+        let states = got["states"][u].as_array().unwrap();
+        assert!(states.len() >= 20, "UAV {u}: {} states", states.len());
+        for s in states {
+            assert_eq!(s["uav_id"], u);
+            assert_eq!(s["time_rewards"].as_array().unwrap().len(), 3);
+            assert!(s["time_rewards"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|v| [0, 2, 3].contains(&v.as_u64().unwrap())));
+            assert!(s["direction"].as_u64().unwrap() <= 4 && s["state_index"].as_u64().unwrap() < 1080);
+            let w = s["waypoint"].as_array().unwrap();
+            assert!(
+                [-2.0, -1.0].contains(&w[0].as_f64().unwrap())
+                    && [2.0, 3.0].contains(&w[2].as_f64().unwrap())
+            );
+        }
+        let totals: Vec<u64> =
+            got["rewards"][u].as_array().unwrap().iter().map(|r| r["total"].as_u64().unwrap()).collect();
+        assert_eq!(totals, (1..=totals.len() as u64).collect::<Vec<_>>(), "UAV {u}: one message per pop");
+    }
+    let pops: usize = (0..2).map(|u| got["rewards"][u].as_array().unwrap().len()).sum();
+    assert!(pops >= 1, "no pop decoded in 9 s");
+}
+
+#[test]
+fn the_physics_follows_a_clock_published_by_cyclone() {
+    let domain = domain(1);
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("cyclone.xml");
+    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
+    let _physics =
+        node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]", "-p", "clock_source:=external"]);
+    let got = json(&peer(domain, "clock", "6", &config));
+    let published = got["published_up_to"].as_f64().unwrap();
+    let stamps: Vec<f64> =
+        got["pose_stamps"].as_array().unwrap().iter().map(|s| s.as_f64().unwrap()).collect();
+    assert!(stamps.len() > 50, "{} poses", stamps.len());
+    let latest = stamps.iter().copied().fold(0.0, f64::max);
+    assert!(
+        latest > published / 2.0 && latest <= published + 1e-6,
+        "poses up to {latest} s for a clock at {published} s"
+    );
+}

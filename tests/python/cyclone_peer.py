@@ -1,0 +1,72 @@
+"""A Cyclone DDS participant acting as a ROS 2 tool would, on loopback
+(CYCLONEDDS_URI set by the caller), with types generated from msgs/.
+
+usage: cyclone_peer.py MSGS_DIR MODE SECONDS   (domain: ROS_DOMAIN_ID)
+  listen: subscribes to /uav_0, /uav_1 and both reward topics; prints a
+          JSON summary of what it decoded.
+  clock:  publishes rosgraph_msgs/Clock on /clock, 0.5 s of sim time every
+          0.1 s, and prints the stamps of the /uav_0/pose it received.
+"""
+
+import json
+import os
+import sys
+import time
+
+from cyclonedds.core import Policy, Qos
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from cyclone_types import Types  # noqa: E402
+
+types = Types(sys.argv[1])
+mode, seconds = sys.argv[2], float(sys.argv[3])
+dp = DomainParticipant(int(os.environ.get('ROS_DOMAIN_ID', '0')))
+reliable = Policy.Reliability.Reliable(duration(seconds=1))
+latched = Qos(reliable, Policy.Durability.TransientLocal, Policy.History.KeepLast(1000))
+stream = Qos(reliable, Policy.Durability.Volatile, Policy.History.KeepLast(100))
+
+
+def reader(topic, typename, qos):
+    return DataReader(dp, Topic(dp, 'rt' + topic, types.get(typename), qos=qos), qos=qos)
+
+
+def stamp(h):
+    return h.stamp.sec + h.stamp.nanosec * 1e-9
+
+
+if mode == 'listen':
+    states = [reader(f'/uav_{u}', 'perpetua_msgs/msg/UavState', latched) for u in (0, 1)]
+    rewards = [reader(f'/uav{u}_reward_collected', 'perpetua_msgs/msg/RewardCollected', latched) for u in (0, 1)]
+    got = {'states': [[], []], 'rewards': [[], []]}
+    end = time.time() + seconds
+    while time.time() < end:
+        for u in (0, 1):
+            for s in states[u].take(N=100):
+                got['states'][u].append({
+                    'uav_id': s.uav_id, 't': stamp(s.header), 'waypoint': [s.waypoint.x, s.waypoint.y, s.waypoint.z],
+                    'time_rewards': list(s.time_rewards), 'direction': s.direction, 'state_index': s.state_index,
+                    'moving': s.moving,
+                })
+            for r in rewards[u].take(N=100):
+                got['rewards'][u].append({'uav_id': r.uav_id, 't': stamp(r.header), 'bubble': r.bubble_name,
+                                          'total': r.total, 'reward': r.reward})
+        time.sleep(0.01)
+    print(json.dumps(got))
+elif mode == 'clock':
+    clock_t = types.get('rosgraph_msgs/msg/Clock')
+    time_t = types.get('builtin_interfaces/msg/Time')
+    writer = DataWriter(dp, Topic(dp, 'rt/clock', clock_t, qos=stream), qos=stream)
+    poses = reader('/uav_0/pose', 'geometry_msgs/msg/PoseStamped', stream)
+    seen, t = [], 0.0
+    end = time.time() + seconds
+    while time.time() < end:
+        t += 0.5
+        writer.write(clock_t(clock=time_t(sec=int(t), nanosec=int(round((t % 1) * 1e9)))))
+        time.sleep(0.1)
+        seen.extend(stamp(p.header) for p in poses.take(N=1000))
+    print(json.dumps({'published_up_to': t, 'pose_stamps': seen}))

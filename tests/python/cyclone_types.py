@@ -1,0 +1,91 @@
+"""Cyclone DDS (Python cyclonedds) types generated from the .msg files
+under msgs/ and msgs/rust/standard/: Python source is generated as idlc
+would write it, with ROS 2's DDS type names (pkg::msg::dds_::Name_), and
+executed, so that a drift in a message breaks the tests.
+"""
+
+import pathlib
+import re
+
+PRIMITIVES = {
+    'bool': 'bool', 'byte': 'types.uint8', 'char': 'types.uint8', 'uint8': 'types.uint8', 'int8': 'types.int8',
+    'int16': 'types.int16', 'uint16': 'types.uint16', 'int32': 'types.int32', 'uint32': 'types.uint32',
+    'int64': 'types.int64', 'uint64': 'types.uint64', 'float32': 'types.float32', 'float64': 'types.float64',
+    'string': 'str',
+}
+
+
+def _fields(text, package):
+    out = []
+    for line in text.splitlines():
+        line = line.split('#', 1)[0].strip()
+        if not line:
+            continue
+        ty, rest = line.split(None, 1)
+        if '=' in rest:
+            continue  # a constant
+        name = rest.split()[0]
+        m = re.fullmatch(r'([\w/]+)(?:<=\d+)?(\[(<=)?(\d*)\])?', ty)
+        base, arr, bounded, size = m.group(1), m.group(2), m.group(3), m.group(4)
+        if base not in PRIMITIVES:
+            base = 'std_msgs/Header' if base == 'Header' else (base if '/' in base else f'{package}/{base}')
+            pkg, nm = base.split('/')
+            base = f'{pkg}/msg/{nm}'
+        out.append((name, base, None if not arr else ('seq' if (bounded or not size) else int(size))))
+    return out
+
+
+def _py(name):
+    return name.replace('/', '__')
+
+
+class Types:
+    """Types by ROS name ('pkg/msg/Name'), as cyclonedds classes."""
+
+    def __init__(self, msgs_dir):
+        msgs = pathlib.Path(msgs_dir)
+        defs = {}
+        for f in (msgs / 'msg').glob('*.msg'):
+            defs[f'perpetua_msgs/msg/{f.stem}'] = _fields(f.read_text(), 'perpetua_msgs')
+        for f in (msgs / 'rust' / 'standard').glob('*/msg/*.msg'):
+            pkg = f.parent.parent.name
+            defs[f'{pkg}/msg/{f.stem}'] = _fields(f.read_text(), pkg)
+        for kind, parts in (('srv', ('Request', 'Response')), ('action', ('Goal', 'Result', 'Feedback'))):
+            for f in (msgs / kind).glob(f'*.{kind}'):
+                for part, text in zip(parts, f.read_text().split('\n---\n'), strict=True):
+                    defs[f'perpetua_msgs/{kind}/{f.stem}_{part}'] = _fields(text, 'perpetua_msgs')
+        order, seen = [], set()
+
+        def visit(n):
+            if n in seen:
+                return
+            seen.add(n)
+            for _, base, _ in defs[n]:
+                if base not in PRIMITIVES:
+                    visit(base)
+            order.append(n)
+
+        for n in sorted(defs):
+            visit(n)
+        src = ['from dataclasses import dataclass', 'from cyclonedds.idl import IdlStruct',
+               'from cyclonedds.idl import types', '']
+        for n in order:
+            pkg, kind, short = n.split('/')
+            src.append('@dataclass')
+            src.append(f'class {_py(n)}(IdlStruct, typename="{pkg}::{kind}::dds_::{short}_"):')
+            if not defs[n]:
+                src.append('    structure_needs_at_least_one_member: types.uint8 = 0')
+            for field, base, arr in defs[n]:
+                ty = PRIMITIVES.get(base) or _py(base)
+                if arr == 'seq':
+                    ty = f'types.sequence[{ty}]'
+                elif arr is not None:
+                    ty = f'types.array[{ty}, {arr}]'
+                src.append(f'    {field}: {ty}')
+            src.append('')
+        self.source = '\n'.join(src)
+        self.namespace = {'__name__': 'perpetua_cyclone_types'}
+        exec(compile(self.source, 'perpetua_cyclone_types', 'exec'), self.namespace)  # noqa: S102 - our own generated code
+
+    def get(self, name):
+        return self.namespace[_py(name)]
