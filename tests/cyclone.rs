@@ -99,3 +99,22 @@ fn the_physics_follows_a_clock_published_by_cyclone() {
         "poses up to {latest} s for a clock at {published} s"
     );
 }
+
+#[test]
+fn a_cyclone_client_calls_the_bubble_services_with_the_cyclone_mapping() {
+    let domain = domain(2);
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("cyclone.xml");
+    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
+    let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", "service_mapping:=cyclone"]);
+    let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
+    let got = json(&peer(domain, "services", "0", &config));
+    let r = got.as_array().unwrap();
+    let ok = |i: usize| r[i]["success"].as_bool().unwrap();
+    let msg = |i: usize| r[i]["status_message"].as_str().unwrap().to_owned();
+    assert!(!ok(0) && msg(0).contains("no bubble named 'bubble_9'"), "{got}");
+    assert!(ok(1), "{got}");
+    assert!(!ok(2) && msg(2).contains("already popped"), "{got}");
+    assert!(!ok(3) && msg(3).contains("not the registered place"), "{got}");
+    assert!(ok(4), "{got}");
+}

@@ -6,6 +6,10 @@ usage: cyclone_peer.py MSGS_DIR MODE SECONDS   (domain: ROS_DOMAIN_ID)
           JSON summary of what it decoded.
   clock:  publishes rosgraph_msgs/Clock on /clock, 0.5 s of sim time every
           0.1 s, and prints the stamps of the /uav_0/pose it received.
+  services: calls /delete_model and /add_model with rmw_cyclonedds's
+          request/reply convention (a {u64 guid, i64 sequence} header before
+          the payload on rq/<name>Request, rr/<name>Reply) and prints each
+          response.
 """
 
 import json
@@ -70,3 +74,39 @@ elif mode == 'clock':
         time.sleep(0.1)
         seen.extend(stamp(p.header) for p in poses.take(N=1000))
     print(json.dumps({'published_up_to': t, 'pose_stamps': seen}))
+elif mode == 'services':
+    guid = 0x5EED_0000_0000_0001
+    calls = {}
+    for srv in ('DeleteModel', 'AddModel'):
+        base = 'delete_model' if srv == 'DeleteModel' else 'add_model'
+        req_t = types.cyclone_service(f'perpetua_msgs/srv/{srv}_Request')
+        rep_t = types.cyclone_service(f'perpetua_msgs/srv/{srv}_Response')
+        w = DataWriter(dp, Topic(dp, f'rq/{base}Request', req_t, qos=stream), qos=stream)
+        r = DataReader(dp, Topic(dp, f'rr/{base}Reply', rep_t, qos=stream), qos=stream)
+        calls[srv] = (req_t, w, r)
+    point_t = types.get('geometry_msgs/msg/Point')
+    seq = 0
+
+    def call(srv, retry, **fields):
+        global seq
+        req_t, w, r = calls[srv]
+        end = time.time() + (20 if retry else 5)
+        while time.time() < end:
+            seq += 1
+            w.write(req_t(client_guid=guid, sequence=seq, **fields))
+            wait = time.time() + (0.5 if retry else 5)
+            while time.time() < wait:
+                for rep in r.take(N=10):
+                    if rep.client_guid == guid and rep.sequence == seq:
+                        return {'success': rep.success, 'status_message': rep.status_message}
+                time.sleep(0.005)
+        return None
+
+    out = [
+        call('DeleteModel', True, name='bubble_9'),
+        call('DeleteModel', False, name='bubble_2'),
+        call('DeleteModel', False, name='bubble_2'),
+        call('AddModel', False, name='bubble_2', has_position=True, position=point_t(x=0.0, y=0.0, z=0.0)),
+        call('AddModel', False, name='bubble_2', has_position=True, position=point_t(x=-1.0, y=1.0, z=2.0)),
+    ]
+    print(json.dumps(out))

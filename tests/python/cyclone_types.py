@@ -71,21 +71,37 @@ class Types:
                'from cyclonedds.idl import types', '']
         for n in order:
             pkg, kind, short = n.split('/')
-            src.append('@dataclass')
-            src.append(f'class {_py(n)}(IdlStruct, typename="{pkg}::{kind}::dds_::{short}_"):')
-            if not defs[n]:
-                src.append('    structure_needs_at_least_one_member: types.uint8 = 0')
-            for field, base, arr in defs[n]:
-                ty = PRIMITIVES.get(base) or _py(base)
-                if arr == 'seq':
-                    ty = f'types.sequence[{ty}]'
-                elif arr is not None:
-                    ty = f'types.array[{ty}, {arr}]'
-                src.append(f'    {field}: {ty}')
-            src.append('')
+            # rmw_cyclonedds puts {u64 client guid, i64 sequence number} in
+            # front of every request and reply: a second class per srv part.
+            variants = [(_py(n), [])]
+            if kind == 'srv':
+                variants.append((_py(n) + '__cyclone', [('client_guid', 'types.uint64'), ('sequence', 'types.int64')]))
+            for cls_name, prefix in variants:
+                self._emit(src, cls_name, f'{pkg}::{kind}::dds_::{short}_', prefix, defs[n])
         self.source = '\n'.join(src)
         self.namespace = {'__name__': 'perpetua_cyclone_types'}
         exec(compile(self.source, 'perpetua_cyclone_types', 'exec'), self.namespace)  # noqa: S102 - our own generated code
 
+    @staticmethod
+    def _emit(src, cls_name, typename, prefix, fields):
+        src.append('@dataclass')
+        src.append(f'class {cls_name}(IdlStruct, typename="{typename}"):')
+        for field, ty in prefix:
+            src.append(f'    {field}: {ty}')
+        if not fields and not prefix:
+            src.append('    structure_needs_at_least_one_member: types.uint8 = 0')
+        for field, base, arr in fields:
+            ty = PRIMITIVES.get(base) or _py(base)
+            if arr == 'seq':
+                ty = f'types.sequence[{ty}]'
+            elif arr is not None:
+                ty = f'types.array[{ty}, {arr}]'
+            src.append(f'    {field}: {ty}')
+        src.append('')
+
     def get(self, name):
         return self.namespace[_py(name)]
+
+    def cyclone_service(self, name):
+        """A srv part with rmw_cyclonedds's request header in front."""
+        return self.namespace[_py(name) + '__cyclone']
