@@ -15,6 +15,9 @@ import json
 import pathlib
 import sys
 
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+from compare import same  # noqa: E402
+
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -23,17 +26,6 @@ expected = [json.loads(line) for line in pathlib.Path(sys.argv[2]).read_text().s
 mode = sys.argv[3]
 mcap_file = next(bag.glob('*.mcap'))
 failures, passed = [], 0
-
-
-def same(a, b):
-    if isinstance(b, dict):
-        return all(same(getattr(a, k), v) for k, v in b.items())
-    if isinstance(b, list):
-        a = list(a)
-        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
-    if isinstance(b, float) or isinstance(a, float):
-        return float(a) == float(b)
-    return a == b
 
 
 def check(decoded_iter):

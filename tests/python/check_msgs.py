@@ -18,6 +18,9 @@ import json
 import pathlib
 import sys
 
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+from compare import same  # noqa: E402
+
 import numpy as np
 from mcap_ros2._dynamic import generate_dynamic
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
@@ -81,22 +84,6 @@ def build_field(store, node, desc, v):
     if sub_node == Nodetype.BASE and sub_desc[0] != 'string':
         return np.array(v, dtype=sub_desc[0].replace('byte', 'uint8').replace('char', 'uint8'))
     return [build_field(store, sub_node, sub_desc, x) for x in v]
-
-
-def same(a, b):
-    """Compares a decoded value (object, numpy array, list) with JSON."""
-    if isinstance(b, dict):
-        return all(same(getattr(a, k), v) for k, v in b.items())
-    if isinstance(b, list):
-        a = list(a)
-        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
-    if isinstance(b, float) or isinstance(a, float):
-        return float(a) == float(b)  # the samples are exact in binary
-    if isinstance(b, bool):
-        return bool(a) == b
-    if isinstance(b, int):
-        return int(a) == b
-    return a == b
 
 
 def main():

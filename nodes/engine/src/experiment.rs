@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::Config;
-use crate::episode::{run_episode, EpisodeResult, EpisodeSpec};
+use crate::episode::{EpisodeResult, EpisodeSpec};
 use crate::stats::{brown_forsythe_test, mann_whitney_u_test, welch_t_test, Summary};
 
 /// The episodes of the experiment, in output order: by algorithm as
@@ -33,17 +33,7 @@ pub fn run_episodes(
     threads: usize,
     on_done: &(dyn Fn(&EpisodeResult) + Sync),
 ) -> Vec<EpisodeResult> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
-    pool.install(|| {
-        specs
-            .par_iter()
-            .map(|spec| {
-                let r = run_episode(config, spec.clone());
-                on_done(&r);
-                r
-            })
-            .collect()
-    })
+    run_episodes_observed(config, specs, threads, &|_, _| crate::episode::NoObserver, &|_| {}, on_done)
 }
 
 /// As [`run_episodes`], with an observer per episode (a bag recorder):
