@@ -7,6 +7,8 @@ use std::sync::Once;
 
 use perpetua_agent::Algorithm;
 use perpetua_engine::{Config, EpisodeResult, UavSample};
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -64,6 +66,53 @@ fn err(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("drawing a figure: {e}")
 }
 
+type Axes<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A white canvas of the figures' size.
+fn canvas(path: &Path) -> anyhow::Result<DrawingArea<BitMapBackend<'_>, Shift>> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    Ok(root)
+}
+
+/// The figures' common frame: caption, margins, labelled axes.
+fn axes<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    caption: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    (x_desc, y_desc): (&str, &str),
+    integer_x: bool,
+) -> anyhow::Result<Axes<'a, 'b>> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    let integer = |x: &f64| format!("{x:.0}");
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(x_desc).y_desc(y_desc).label_style(("sans-serif", 14));
+    if integer_x {
+        mesh.x_label_formatter(&integer);
+    }
+    mesh.draw().map_err(err)?;
+    Ok(chart)
+}
+
+/// The legend of the labelled series.
+fn legend<'a, 'b: 'a>(chart: &mut Axes<'a, 'b>, position: SeriesLabelPosition) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)
+}
+
 /// One line per episode of `algorithm`, and their mean in black.
 fn time_series(
     path: &Path,
@@ -89,22 +138,15 @@ fn time_series(
         .collect();
     let t_max = lines.iter().flatten().map(|p| p.0).fold(1.0, f64::max);
     let y_max = lines.iter().flatten().map(|p| p.1).fold(1.0, f64::max) * 1.05;
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption, ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_max, 0.0..y_max)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("time stamp, simulated seconds")
-        .y_desc(series.label())
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    let root = canvas(path)?;
+    let mut chart = axes(
+        &root,
+        caption,
+        0.0..t_max,
+        0.0..y_max,
+        ("time stamp, simulated seconds", series.label()),
+        false,
+    )?;
     for (i, line) in lines.iter().enumerate() {
         let color = Palette99::pick(i).mix(0.55);
         chart.draw_series(LineSeries::new(line.iter().copied(), color.stroke_width(1))).map_err(err)?;
@@ -121,14 +163,7 @@ fn time_series(
             .map_err(err)?
             .label(format!("mean of {} episodes", lines.len()))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     }
     root.present().map_err(err)?;
     Ok(())
@@ -143,23 +178,9 @@ fn per_simulation(
 ) -> anyhow::Result<()> {
     let n = series.iter().map(|s| s.2.len()).max().unwrap_or(1).max(1);
     let y_max = series.iter().flat_map(|s| s.2.iter().copied()).fold(1.0, f64::max) * 1.1;
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption, ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.5..n as f64 + 0.5, 0.0..y_max)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("simulation (start pair)")
-        .x_label_formatter(&|x| format!("{x:.0}"))
-        .y_desc(y_label)
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    let root = canvas(path)?;
+    let mut chart =
+        axes(&root, caption, 0.5..n as f64 + 0.5, 0.0..y_max, ("simulation (start pair)", y_label), true)?;
     for (label, color, values) in series {
         let pts: Vec<(f64, f64)> = values.iter().enumerate().map(|(i, &v)| ((i + 1) as f64, v)).collect();
         chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2))).map_err(err)?;
@@ -170,14 +191,7 @@ fn per_simulation(
             .label(label.as_str())
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    legend(&mut chart, SeriesLabelPosition::LowerRight)?;
     root.present().map_err(err)?;
     Ok(())
 }
@@ -186,22 +200,10 @@ fn eps_schedule(path: &Path, config: &Config) -> anyhow::Result<()> {
     let t_max = config.duration_s;
     let points: Vec<(f64, f64)> =
         (0..=600).map(|i| t_max * f64::from(i) / 600.0).map(|t| (t, config.agent.decaying_eps(t))).collect();
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption("Figure 3.4: Epsilon VS Time Stamp For Temporal Difference Learning", ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_max, 0.0..1.05)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("time stamp, simulated seconds")
-        .y_desc("eps")
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    let root = canvas(path)?;
+    let caption = "Figure 3.4: Epsilon VS Time Stamp For Temporal Difference Learning";
+    let mut chart =
+        axes(&root, caption, 0.0..t_max, 0.0..1.05, ("time stamp, simulated seconds", "eps"), false)?;
     chart.draw_series(LineSeries::new(points, BLUE.stroke_width(2))).map_err(err)?;
     root.present().map_err(err)?;
     Ok(())

@@ -186,14 +186,18 @@ fn the_launcher_says_which_node_died() {
         .unwrap();
     let pid = child.id();
     let launch = Process(child);
-    // Find the action server among the launcher's children and kill it.
-    let server = until("the action_server process", 20, || {
+    // The launcher's four nodes; kill the action server among them.
+    let nodes: Vec<(i32, String)> = until("the four node processes", 20, || {
         let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).ok()?;
-        children.split_whitespace().find_map(|c| {
-            let cmdline = std::fs::read_to_string(format!("/proc/{c}/cmdline")).ok()?;
-            cmdline.contains("\0action_server\0").then(|| c.parse::<i32>().unwrap())
-        })
+        let nodes: Vec<(i32, String)> = children
+            .split_whitespace()
+            .filter_map(|c| {
+                Some((c.parse().ok()?, std::fs::read_to_string(format!("/proc/{c}/cmdline")).ok()?))
+            })
+            .collect();
+        (nodes.len() == 4).then_some(nodes)
     });
+    let server = nodes.iter().find(|(_, cmd)| cmd.contains("\0action_server\0")).expect("an action server").0;
     std::thread::sleep(Duration::from_millis(500));
     unsafe { libc::kill(server, libc::SIGKILL) };
     let mut launch = launch;
@@ -202,9 +206,10 @@ fn the_launcher_says_which_node_died() {
     std::io::Read::read_to_string(launch.0.stderr.as_mut().unwrap(), &mut stderr).unwrap();
     assert!(!status.success(), "the launcher must fail when a node dies");
     assert!(stderr.contains("node action_server died with signal 9"), "{stderr}");
-    // It stopped the other nodes too.
-    let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
-    assert!(children.trim().is_empty(), "left running: {children}");
+    // It stopped (and reaped) the other nodes too.
+    for (node, cmd) in &nodes {
+        assert!(!std::path::Path::new(&format!("/proc/{node}")).exists(), "left running: {cmd:?}");
+    }
 }
 
 #[test]

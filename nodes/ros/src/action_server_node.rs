@@ -19,7 +19,7 @@ use perpetua_msgs::perpetua_msgs::srv::{
 use perpetua_msgs::ros2::{action_type_name, message_type_name, service_type_name};
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_msgs::visualization_msgs::msg::MarkerArray;
-use perpetua_world::{ActionServer, Cell, Move as GridMove, MoveEnd, MoveGoal, MoveResult, StateSpace};
+use perpetua_world::{ActionServer, Move as GridMove, MoveEnd, MoveGoal, MoveResult, StateSpace};
 use ros2_client::action::{ActionServerQosPolicies, GoalId};
 use ros2_client::action_msgs::{GoalInfo, GoalStatus, GoalStatusArray, GoalStatusEnum};
 use ros2_client::log::LogLevel;
@@ -207,27 +207,14 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut idle = true;
         // Poses: a tick is complete when every UAV has reported the same stamp.
         for (uav, sub) in pose_subs.iter().enumerate() {
-            loop {
-                match sub.take() {
-                    Ok(Some((pose, _))) => {
-                        idle = false;
-                        let p = point3(&pose.pose.position);
-                        if p.iter().all(|v| v.is_finite()) {
-                            latest[uav] = Some((seconds(&pose.header.stamp), p));
-                        } else {
-                            ros.log(
-                                LogLevel::Warn,
-                                &format!("dropped a pose of UAV {uav} that is not finite"),
-                            );
-                        }
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        ros.log(LogLevel::Warn, &format!("dropped a malformed pose of UAV {uav}: {e:?}"));
-                        break;
-                    }
+            idle &= !ros.take_all(sub, &format!("pose of UAV {uav}"), |pose| {
+                let p = point3(&pose.pose.position);
+                if !p.iter().all(|v| v.is_finite()) {
+                    return Err("not finite".into());
                 }
-            }
+                latest[uav] = Some((seconds(&pose.header.stamp), p));
+                Ok(())
+            });
         }
         let tick = match latest.first().copied().flatten() {
             Some((t, _)) if t > now && latest.iter().all(|l| l.is_some_and(|(lt, _)| lt == t)) => Some(t),
@@ -420,8 +407,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             let _ = add_server.send_response(req_id, response);
         }
 
-        // State, bubbles and markers.
-        if now >= 0.0 {
+        // State, bubbles and markers: only when a tick, a goal or a service
+        // changed something (time only moves with the ticks).
+        if now >= 0.0 && (tick.is_some() || !idle) {
             for uav in 0..n {
                 let msg = perpetua_graph::messages::state_update(&core, &space, uav, now, &positions);
                 if perpetua_graph::messages::state_due(last_state[uav].as_ref(), &msg, now, state_period) {
@@ -467,20 +455,11 @@ fn complete(
         MoveEnd::Reached | MoveEnd::TimedOut => result.message.clone(),
         MoveEnd::Canceled => "canceled".to_owned(),
     };
-    let target: Option<Cell> = None;
     let msg = Move_Result {
         success: result.success(),
         message,
         reward: result.reward,
-        state: state_message(
-            grid,
-            uav,
-            t,
-            &positions[uav],
-            &result.state,
-            space.index(&result.state),
-            target,
-        ),
+        state: state_message(grid, uav, t, &positions[uav], &result.state, space.index(&result.state), None),
     };
     for req in g.result_requests.drain(..) {
         let _ =

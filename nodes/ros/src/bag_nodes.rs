@@ -57,6 +57,24 @@ impl<M: RosMessage + 'static> RawWriter for ros2_client::Publisher<M> {
     }
 }
 
+/// `$make!(Type)` for the graph's message type named `$name`, else `$other`:
+/// the one list of the types a bag of the graph holds.
+macro_rules! with_graph_type {
+    ($name:expr, $make:ident, $other:expr) => {
+        match $name {
+            n if n == Clock::TYPE_NAME => $make!(Clock),
+            n if n == PoseStamped::TYPE_NAME => $make!(PoseStamped),
+            n if n == PointStamped::TYPE_NAME => $make!(PointStamped),
+            n if n == UavState::TYPE_NAME => $make!(UavState),
+            n if n == RewardCollected::TYPE_NAME => $make!(RewardCollected),
+            n if n == Bubbles::TYPE_NAME => $make!(Bubbles),
+            n if n == MarkerArray::TYPE_NAME => $make!(MarkerArray),
+            n if n == LearningTelemetry::TYPE_NAME => $make!(LearningTelemetry),
+            _ => $other,
+        }
+    };
+}
+
 fn node(name: &str) -> anyhow::Result<Node> {
     let context = crate::runtime::context()?;
     Ok(context.new_node(NodeName::new("/", name).expect("a valid name"), NodeOptions::new())?)
@@ -88,17 +106,11 @@ pub fn record(
                 Box::new(node.create_subscription::<$ty>(&topic, Some(qos.clone()))?) as Box<dyn RawReader>
             }};
         }
-        let reader = match t.type_name.as_str() {
-            n if n == Clock::TYPE_NAME => sub!(Clock),
-            n if n == PoseStamped::TYPE_NAME => sub!(PoseStamped),
-            n if n == PointStamped::TYPE_NAME => sub!(PointStamped),
-            n if n == UavState::TYPE_NAME => sub!(UavState),
-            n if n == RewardCollected::TYPE_NAME => sub!(RewardCollected),
-            n if n == Bubbles::TYPE_NAME => sub!(Bubbles),
-            n if n == MarkerArray::TYPE_NAME => sub!(MarkerArray),
-            n if n == LearningTelemetry::TYPE_NAME => sub!(LearningTelemetry),
-            other => return Err(anyhow!("no reader for type {other}")),
-        };
+        let reader = with_graph_type!(
+            t.type_name.as_str(),
+            sub,
+            return Err(anyhow!("no reader for type {}", t.type_name))
+        );
         readers.push(reader);
     }
     let mut writer = BagWriter::create(dir, specs.clone())?;
@@ -164,20 +176,10 @@ pub fn replay(bag_dir: &Path, rate: f64, topics: Option<&[String]>, clock: bool)
                 Box::new(node.create_publisher::<$ty>(&topic, Some(qos.clone()))?) as Box<dyn RawWriter>
             }};
         }
-        let w = match t.type_name.as_str() {
-            n if n == Clock::TYPE_NAME => publ!(Clock),
-            n if n == PoseStamped::TYPE_NAME => publ!(PoseStamped),
-            n if n == PointStamped::TYPE_NAME => publ!(PointStamped),
-            n if n == UavState::TYPE_NAME => publ!(UavState),
-            n if n == RewardCollected::TYPE_NAME => publ!(RewardCollected),
-            n if n == Bubbles::TYPE_NAME => publ!(Bubbles),
-            n if n == MarkerArray::TYPE_NAME => publ!(MarkerArray),
-            n if n == LearningTelemetry::TYPE_NAME => publ!(LearningTelemetry),
-            other => {
-                eprintln!("replay: skipping {} of type {other}, which perpetua does not know", t.name);
-                continue;
-            }
-        };
+        let w = with_graph_type!(t.type_name.as_str(), publ, {
+            eprintln!("replay: skipping {} of type {}, which perpetua does not know", t.name, t.type_name);
+            continue;
+        });
         writers.insert(i, w);
     }
     let own_clock = clock && !contents.topics.iter().any(|t| t.name == "/clock");

@@ -112,23 +112,11 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     loop {
         let mut idle = true;
         for (j, sub) in state_subs.iter().enumerate() {
-            loop {
-                match sub.take() {
-                    Ok(Some((m, _))) => {
-                        idle = false;
-                        match state_of_message(&grid, bubbles, &m) {
-                            Ok(_) => states[j] = Some(m),
-                            Err(why) => ros
-                                .log(LogLevel::Warn, &format!("dropped a malformed state of UAV {j}: {why}")),
-                        }
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        ros.log(LogLevel::Warn, &format!("dropped a malformed state of UAV {j}: {e:?}"));
-                        break;
-                    }
-                }
-            }
+            idle &= !ros.take_all(sub, &format!("state of UAV {j}"), |m| {
+                state_of_message(&grid, bubbles, &m)?;
+                states[j] = Some(m);
+                Ok(())
+            });
         }
         while let Ok(Some((c, _))) = clock_sub.take() {
             sim_now = seconds(&c.clock);

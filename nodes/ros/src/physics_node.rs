@@ -199,25 +199,13 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
 /// dropped with a warning.
 fn drain_setpoints(ros: &RosNode, subs: &[ros2_client::Subscription<PointStamped>], sim: &mut PhysicsSim) {
     for (uav, sub) in subs.iter().enumerate() {
-        loop {
-            match sub.take() {
-                Ok(Some((sp, _))) => {
-                    let p = point3(&sp.point);
-                    if p.iter().all(|v| v.is_finite()) {
-                        sim.set_setpoint(uav, p);
-                    } else {
-                        ros.log(
-                            LogLevel::Warn,
-                            &format!("dropped a setpoint for UAV {uav} that is not finite"),
-                        );
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    ros.log(LogLevel::Warn, &format!("dropped a malformed setpoint for UAV {uav}: {e:?}"));
-                    break;
-                }
+        ros.take_all(sub, &format!("setpoint for UAV {uav}"), |sp| {
+            let p = point3(&sp.point);
+            if !p.iter().all(|v| v.is_finite()) {
+                return Err("not finite".into());
             }
-        }
+            sim.set_setpoint(uav, p);
+            Ok(())
+        });
     }
 }

@@ -302,6 +302,34 @@ impl RosNode {
         }
     }
 
+    /// Takes every sample waiting on `sub` and hands it to `accept`, which
+    /// says why a sample is unusable (`Err`); an unusable or undecodable
+    /// sample is dropped with a warning about `what`, and the node keeps
+    /// running. Returns whether any sample arrived.
+    pub fn take_all<M: serde::de::DeserializeOwned + 'static>(
+        &self,
+        sub: &ros2_client::Subscription<M>,
+        what: &str,
+        mut accept: impl FnMut(M) -> Result<(), String>,
+    ) -> bool {
+        let mut any = false;
+        loop {
+            match sub.take() {
+                Ok(Some((m, _))) => {
+                    any = true;
+                    if let Err(why) = accept(m) {
+                        self.log(LogLevel::Warn, &format!("dropped a malformed {what}: {why}"));
+                    }
+                }
+                Ok(None) => return any,
+                Err(e) => {
+                    self.log(LogLevel::Warn, &format!("dropped a malformed {what}: {e:?}"));
+                    return true;
+                }
+            }
+        }
+    }
+
     /// Logs to /rosout and to stderr.
     pub fn log(&self, level: LogLevel, message: &str) {
         ros2_client::rosout!(self.node, level, "{}", message);
