@@ -1,6 +1,8 @@
 //! Cyclone DDS (Python cyclonedds, types generated from msgs/) as an
 //! independent ROS 2 peer of the graph, on loopback: it decodes the state
-//! and reward topics, and the physics follows the /clock it publishes.
+//! and reward topics, the physics follows the /clock it publishes, and it
+//! calls the bubble services and the move action with rmw_cyclonedds's
+//! request/reply convention.
 
 mod common;
 
@@ -117,4 +119,42 @@ fn a_cyclone_client_calls_the_bubble_services_with_the_cyclone_mapping() {
     assert!(!ok(2) && msg(2).contains("already popped"), "{got}");
     assert!(!ok(3) && msg(3).contains("not the registered place"), "{got}");
     assert!(ok(4), "{got}");
+}
+
+#[test]
+fn a_cyclone_client_sends_a_move_goal_through_the_action_services_and_topics() {
+    let domain = domain(3);
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("cyclone.xml");
+    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
+    let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", "service_mapping:=cyclone"]);
+    let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
+    let got = json(&peer(domain, "action", "0", &config));
+    assert_eq!(got["rejected"]["accepted"], false, "{got}");
+    assert_eq!(got["accepted"]["accepted"], true, "{got}");
+    assert!(got["accepted"]["stamp"].as_f64().unwrap() >= 0.0, "{got}");
+    // GoalStatus: 4 = STATUS_SUCCEEDED.
+    let result = &got["result"];
+    assert_eq!(result["status"], 4, "{got}");
+    assert_eq!(result["success"], true, "{got}");
+    assert_eq!(result["waypoint"], serde_json::json!([-2.0, 0.0, 3.0]), "{got}");
+    assert!(result["message"].as_str().unwrap().starts_with("reached way-point (-2, 0, 3) in "), "{got}");
+    let feedback = got["feedback"].as_array().unwrap();
+    assert!(!feedback.is_empty(), "no feedback: {got}");
+    for f in feedback {
+        assert_eq!(f["goal"], 2, "feedback for the accepted goal only: {got}");
+        let d = f["distance_left"].as_f64().unwrap();
+        assert!((0.0..1.2).contains(&d), "{f}");
+    }
+    // The status topic (transient-local) showed the goal executing and then
+    // succeeded (STATUS_EXECUTING = 2).
+    let statuses: Vec<i64> = got["status"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|a| a.as_array().unwrap().iter())
+        .filter(|s| s[0] == 2)
+        .map(|s| s[1].as_i64().unwrap())
+        .collect();
+    assert!(statuses.contains(&2) && statuses.last() == Some(&4), "statuses of goal 2: {statuses:?}");
 }

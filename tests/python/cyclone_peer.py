@@ -10,6 +10,11 @@ usage: cyclone_peer.py MSGS_DIR MODE SECONDS   (domain: ROS_DOMAIN_ID)
           request/reply convention (a {u64 guid, i64 sequence} header before
           the payload on rq/<name>Request, rr/<name>Reply) and prints each
           response.
+  action: sends goals to the /uav_0/move action through its services and
+          topics (rq|rr/uav_0/move/_action/send_goal|get_result with the
+          same convention, rt/uav_0/move/_action/feedback and the
+          transient-local status topic): one the server must reject, one
+          it must carry out; prints replies, feedback, statuses and result.
 """
 
 import json
@@ -110,3 +115,73 @@ elif mode == 'services':
         call('AddModel', False, name='bubble_2', has_position=True, position=point_t(x=-1.0, y=1.0, z=2.0)),
     ]
     print(json.dumps(out))
+elif mode == 'action':
+    base, action = '/uav_0/move/_action/', 'perpetua_msgs/action/Move'
+    endpoints = {}
+    for part in ('send_goal', 'get_result'):
+        camel = ''.join(w.title() for w in part.split('_'))
+        req_t = types.cyclone_service(f'{action}_{camel}_Request')
+        rep_t = types.cyclone_service(f'{action}_{camel}_Response')
+        w = DataWriter(dp, Topic(dp, f'rq{base}{part}Request', req_t, qos=stream), qos=stream)
+        r = DataReader(dp, Topic(dp, f'rr{base}{part}Reply', rep_t, qos=stream), qos=stream)
+        endpoints[part] = (req_t, w, r)
+    feedback = reader(base + 'feedback', f'{action}_FeedbackMessage', stream)
+    status = reader(base + 'status', 'action_msgs/msg/GoalStatusArray', latched)
+    uuid_t, point_t, goal_t = (types.get(n) for n in (
+        'unique_identifier_msgs/msg/UUID', 'geometry_msgs/msg/Point', f'{action}_Goal'))
+    guid, seq = 0x5EED_0000_0000_0002, 0
+    got = {'feedback': [], 'status': []}
+
+    def uuid(k):
+        return uuid_t(uuid=[k] * 16)
+
+    def watch():
+        for f in feedback.take(N=100):
+            got['feedback'].append({'goal': f.goal_id.uuid[0], 'distance_left': f.feedback.distance_left,
+                                    'position': [f.feedback.position.x, f.feedback.position.y,
+                                                 f.feedback.position.z]})
+        for a in status.take(N=100):
+            got['status'].append([[st.goal_info.goal_id.uuid[0], st.status] for st in a.status_list])
+
+    def call(part, retry, timeout, **fields):
+        global seq
+        req_t, w, r = endpoints[part]
+        end = time.time() + (20 if retry else timeout)
+        while time.time() < end:
+            seq += 1
+            w.write(req_t(client_guid=guid, sequence=seq, **fields))
+            wait = time.time() + (0.5 if retry else timeout)
+            while time.time() < wait:
+                watch()
+                for rep in r.take(N=10):
+                    if rep.client_guid == guid and rep.sequence == seq:
+                        return rep
+                time.sleep(0.005)
+        return None
+
+    # As a user would wait for `ros2 topic echo /uav_0 --once`: the server
+    # publishes the state once the physics has reported a pose.
+    state = reader('/uav_0', 'perpetua_msgs/msg/UavState', latched)
+    end = time.time() + 20
+    while time.time() < end and not state.take(N=1):
+        time.sleep(0.01)
+    # From way-point (-2, 1, 3), move_left leaves the grid: rejected. The
+    # first call is retried until the server has matched the client.
+    rep = call('send_goal', True, 5, goal_id=uuid(1),
+               goal=goal_t(move='move_left', target=point_t(x=0.0, y=0.0, z=0.0)))
+    got['rejected'] = None if rep is None else {'accepted': rep.accepted}
+    rep = call('send_goal', False, 5, goal_id=uuid(2),
+               goal=goal_t(move='', target=point_t(x=-2.0, y=0.0, z=3.0)))
+    got['accepted'] = None if rep is None else {'accepted': rep.accepted,
+                                                'stamp': rep.stamp.sec + rep.stamp.nanosec * 1e-9}
+    # As a ROS 2 client does: ask for the result at once; the reply comes
+    # when the move ends.
+    rep = call('get_result', False, 30, goal_id=uuid(2))
+    got['result'] = None if rep is None else {
+        'status': rep.status, 'success': rep.result.success, 'message': rep.result.message,
+        'waypoint': [rep.result.state.waypoint.x, rep.result.state.waypoint.y, rep.result.state.waypoint.z]}
+    end = time.time() + 1
+    while time.time() < end:
+        watch()
+        time.sleep(0.01)
+    print(json.dumps(got))

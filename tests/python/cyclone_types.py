@@ -1,5 +1,6 @@
 """Cyclone DDS (Python cyclonedds) types generated from the .msg files
-under msgs/ and msgs/rust/standard/: Python source is generated as idlc
+under msgs/ and msgs/rust/standard/ (and the wire types of each action,
+derived from its .action file by rosidl's rule): Python source is generated as idlc
 would write it, with ROS 2's DDS type names (pkg::msg::dds_::Name_), and
 executed, so that a drift in a message breaks the tests.
 """
@@ -35,6 +36,20 @@ def _fields(text, package):
     return out
 
 
+def _action_wire_types(action):
+    """The types an action is carried in on the wire, derived from its
+    goal, result and feedback as rosidl_parser's Action definition does:
+    the send_goal and get_result services and the feedback message."""
+    uuid, stamp = 'unique_identifier_msgs/msg/UUID', 'builtin_interfaces/msg/Time'
+    return {
+        f'{action}_SendGoal_Request': [('goal_id', uuid, None), ('goal', f'{action}_Goal', None)],
+        f'{action}_SendGoal_Response': [('accepted', 'bool', None), ('stamp', stamp, None)],
+        f'{action}_GetResult_Request': [('goal_id', uuid, None)],
+        f'{action}_GetResult_Response': [('status', 'int8', None), ('result', f'{action}_Result', None)],
+        f'{action}_FeedbackMessage': [('goal_id', uuid, None), ('feedback', f'{action}_Feedback', None)],
+    }
+
+
 def _py(name):
     return name.replace('/', '__')
 
@@ -54,6 +69,8 @@ class Types:
             for f in (msgs / kind).glob(f'*.{kind}'):
                 for part, text in zip(parts, f.read_text().split('\n---\n'), strict=True):
                     defs[f'perpetua_msgs/{kind}/{f.stem}_{part}'] = _fields(text, 'perpetua_msgs')
+        for f in (msgs / 'action').glob('*.action'):
+            defs.update(_action_wire_types(f'perpetua_msgs/action/{f.stem}'))
         order, seen = [], set()
 
         def visit(n):
@@ -72,9 +89,10 @@ class Types:
         for n in order:
             pkg, kind, short = n.split('/')
             # rmw_cyclonedds puts {u64 client guid, i64 sequence number} in
-            # front of every request and reply: a second class per srv part.
+            # front of every request and reply: a second class per service
+            # part (the action's send_goal and get_result included).
             variants = [(_py(n), [])]
-            if kind == 'srv':
+            if kind == 'srv' or short.endswith(('_Request', '_Response')):
                 variants.append((_py(n) + '__cyclone', [('client_guid', 'types.uint64'), ('sequence', 'types.int64')]))
             for cls_name, prefix in variants:
                 self._emit(src, cls_name, f'{pkg}::{kind}::dds_::{short}_', prefix, defs[n])

@@ -265,11 +265,13 @@ impl ActionServer {
         let m = self.active[uav]?;
         let left = (self.world.config().grid.position(m.target) - positions[uav]).norm();
         let elapsed = t - m.started_at;
+        let w = self.world.config().grid.position(m.target);
         let (end, message) = if left <= self.moves.waypoint_tolerance {
-            (MoveEnd::Reached, format!("reached {:?} in {elapsed:.2} s", m.target))
+            (MoveEnd::Reached, format!("reached way-point ({}, {}, {}) in {elapsed:.2} s", w.x, w.y, w.z))
         } else if elapsed + TIME_EPSILON >= self.moves.move_timeout_s {
             let timeout = self.moves.move_timeout_s;
-            (MoveEnd::TimedOut, format!("timed out after {timeout} s, {left:.3} m from {:?}", m.target))
+            let to = format!("way-point ({}, {}, {})", w.x, w.y, w.z);
+            (MoveEnd::TimedOut, format!("timed out after {timeout} s, {left:.3} m from {to}"))
         } else {
             return None;
         };
