@@ -7,9 +7,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # ROS 2's own interface tools, from Debian, for the system Python: they
-# check msgs/ as colcon's rosidl_generate_interfaces would read it.
-debian_packages="python3-rosidl rosidl-tools python3-catkin-pkg python3-empy"
-if ! /usr/bin/python3 -c "import rosidl_adapter.msg, rosidl_parser.parser, em, catkin_pkg" 2>/dev/null; then
+# check msgs/ as colcon's rosidl_generate_interfaces would read it. And
+# iproute2, whose `ip netns` makes the multi-host test's hosts.
+debian_packages="python3-rosidl rosidl-tools python3-catkin-pkg python3-empy iproute2"
+if ! /usr/bin/python3 -c "import rosidl_adapter.msg, rosidl_parser.parser, em, catkin_pkg" 2>/dev/null \
+  || ! command -v ip >/dev/null; then
   echo "tests/run.sh: installing $debian_packages"
   if [ "$(id -u)" -eq 0 ]; then sudo=""; else sudo="sudo"; fi
   $sudo apt-get update -qq
