@@ -158,3 +158,22 @@ fn a_cyclone_client_sends_a_move_goal_through_the_action_services_and_topics() {
         .collect();
     assert!(statuses.contains(&2) && statuses.last() == Some(&4), "statuses of goal 2: {statuses:?}");
 }
+
+/// A convention ros2-client cannot serve: its built-in parameter services
+/// always use the enhanced (rmw_fastrtps) mapping, whatever the node's
+/// `service_mapping`, so `ros2 param` under rmw_cyclonedds gets no answer.
+/// The call is refused cleanly: the node keeps running. If this test fails
+/// because a reply came, ros2-client has learnt the convention: update the
+/// README's Jazzy section.
+#[test]
+fn parameter_services_do_not_answer_the_cyclone_convention() {
+    let domain = domain(4);
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("cyclone.xml");
+    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
+    let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
+    let got = json(&peer(domain, "parameters", "6", &config));
+    assert!(got["requests"].as_u64().unwrap() >= 10, "{got}");
+    assert_eq!(got["reply"], serde_json::Value::Null, "a Cyclone-convention reply: {got}");
+    assert!(got["poses_after"].as_u64().unwrap() >= 10, "the physics stopped: {got}");
+}

@@ -50,7 +50,25 @@ def perpetua_types():
                 # rosbags files a srv section under pkg/srv/msg/Name: keep ROS's name.
                 (definition,) = get_types_from_msg(text, full).values()
                 types[full] = definition
+    # The standard services perpetua carries: rosbags' store has no srv
+    # types, so their parts are registered from the same files (their
+    # messages are checked against the store by check_standard).
+    for f in sorted((MSGS / 'rust' / 'standard').glob('*/srv/*.srv')):
+        pkg = f.parent.parent.name
+        for name, text in zip(('Request', 'Response'), sections(f.read_text()), strict=True):
+            full = f'{pkg}/srv/{f.stem}_{name}'
+            text = '\n'.join(_qualify(line, pkg) for line in text.splitlines()) + '\n'
+            (definition,) = get_types_from_msg(text, full).values()
+            types[full] = definition
     return types
+
+
+def _qualify(line, pkg):
+    """A field of a same-package type, spelled pkg/Type as rosbags needs it."""
+    parts = line.split()
+    if parts and not line.lstrip().startswith('#') and '/' not in parts[0] and parts[0][0].isupper():
+        return line.replace(parts[0], f'{pkg}/{parts[0]}', 1)
+    return line
 
 
 def check_standard(store, failures):

@@ -6,6 +6,9 @@ def same(a, b):
     if isinstance(b, dict):
         return all(same(getattr(a, k), v) for k, v in b.items())
     if isinstance(b, list):
+        if getattr(a, 'dtype', None) == 'int8' and all(isinstance(y, int) and y >= 0 for y in b):
+            # rosbags decodes ROS 2's byte (an octet, 0..255) as int8.
+            a = a.astype('uint8')
         a = list(a)
         return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
     if isinstance(b, float) or isinstance(a, float):

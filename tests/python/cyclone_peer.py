@@ -15,6 +15,10 @@ usage: cyclone_peer.py MSGS_DIR MODE SECONDS   (domain: ROS_DOMAIN_ID)
           same convention, rt/uav_0/move/_action/feedback and the
           transient-local status topic): one the server must reject, one
           it must carry out; prints replies, feedback, statuses and result.
+  parameters: calls /physics/get_parameters with the rmw_cyclonedds
+          convention for SECONDS, as `ros2 param get` under rmw_cyclonedds
+          would; prints whether a matching reply came, and how many poses
+          of the physics it saw afterwards.
 """
 
 import json
@@ -185,3 +189,25 @@ elif mode == 'action':
         watch()
         time.sleep(0.01)
     print(json.dumps(got))
+elif mode == 'parameters':
+    req_t = types.cyclone_service('rcl_interfaces/srv/GetParameters_Request')
+    rep_t = types.cyclone_service('rcl_interfaces/srv/GetParameters_Response')
+    w = DataWriter(dp, Topic(dp, 'rq/physics/get_parametersRequest', req_t, qos=stream), qos=stream)
+    r = DataReader(dp, Topic(dp, 'rr/physics/get_parametersReply', rep_t, qos=stream), qos=stream)
+    poses = reader('/uav_0/pose', 'geometry_msgs/msg/PoseStamped', stream)
+    guid, seq, reply, samples = 0x5EED_0000_0000_0003, 0, None, 0
+    end = time.time() + seconds
+    while time.time() < end and reply is None:
+        seq += 1
+        w.write(req_t(client_guid=guid, sequence=seq, names=['real_time_factor']))
+        wait = time.time() + 0.5
+        while time.time() < wait and reply is None:
+            for rep in r.take(N=10):
+                samples += 1
+                if rep.client_guid == guid and rep.sequence == seq:
+                    reply = [v.double_value for v in rep.values]
+            time.sleep(0.005)
+    poses.take(N=10000)
+    time.sleep(1)
+    print(json.dumps({'requests': seq, 'reply': reply, 'reply_samples': samples,
+                      'poses_after': len(poses.take(N=10000))}))

@@ -65,10 +65,12 @@ class Types:
         for f in (msgs / 'rust' / 'standard').glob('*/msg/*.msg'):
             pkg = f.parent.parent.name
             defs[f'{pkg}/msg/{f.stem}'] = _fields(f.read_text(), pkg)
+        packages = [(msgs, 'perpetua_msgs')] + [(d, d.name) for d in sorted((msgs / 'rust' / 'standard').iterdir())]
         for kind, parts in (('srv', ('Request', 'Response')), ('action', ('Goal', 'Result', 'Feedback'))):
-            for f in (msgs / kind).glob(f'*.{kind}'):
-                for part, text in zip(parts, f.read_text().split('\n---\n'), strict=True):
-                    defs[f'perpetua_msgs/{kind}/{f.stem}_{part}'] = _fields(text, 'perpetua_msgs')
+            for pkg_dir, pkg in packages:
+                for f in (pkg_dir / kind).glob(f'*.{kind}'):
+                    for part, text in zip(parts, f.read_text().split('\n---\n'), strict=True):
+                        defs[f'{pkg}/{kind}/{f.stem}_{part}'] = _fields(text, pkg)
         for f in (msgs / 'action').glob('*.action'):
             defs.update(_action_wire_types(f'perpetua_msgs/action/{f.stem}'))
         order, seen = [], set()
