@@ -35,6 +35,7 @@ uav_controller_0:
     algorithm: q_htn
     seed: 1
     service_mapping: enhanced
+    lockstep: false
 
 uav_controller_1:
   ros__parameters:
@@ -43,3 +44,4 @@ uav_controller_1:
     algorithm: q_htn
     seed: 2
     service_mapping: enhanced
+    lockstep: false

@@ -165,6 +165,8 @@ pub(crate) fn node_commands(e: &Episode) -> Vec<(String, String, Vec<String>)> {
             format!("seed:={}", seed(Component::Agent(uav))),
             "-p".into(),
             format!("service_mapping:={}", e.service_mapping),
+            "-p".into(),
+            format!("lockstep:={lockstep}"),
         ]);
         out.push((name, "uav_controller".to_owned(), c));
     }

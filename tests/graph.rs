@@ -160,19 +160,27 @@ fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
         assert!(out.join("figures").is_dir() && out.join("timeseries.csv").is_file());
-        summary["algorithms"]["q_htn"].clone()
+        (summary["algorithms"]["q_htn"].clone(), episodes_without_unobserved(&out.join("episodes.csv")))
     };
-    let dds = run("dds");
-    let inproc = run("inproc");
+    let (dds, dds_episodes) = run("dds");
+    let (_, inproc_episodes) = run("inproc");
     assert_eq!(dds["episodes"], 2);
-    // The same seeds and, in lockstep, the same tick order except that a
-    // UAV may decide before it sees the other's new target: the episodes
-    // agree closely but need not be identical.
-    let pops = |s: &serde_json::Value| s["pops_sum"]["mean"].as_f64().unwrap();
-    let (a, b) = (pops(&dds), pops(&inproc));
-    assert!(a > 5.0 && (a - b).abs() <= 0.35 * b, "pops: dds {a}, inproc {b}");
-    let states = |s: &serde_json::Value| s["states_visited_uav_0"]["mean"].as_f64().unwrap();
-    assert!(states(&dds) >= 5.0, "{dds}");
+    assert!(dds["pops_sum"]["mean"].as_f64().unwrap() > 5.0, "{dds}");
+    // The same seeds and, in lockstep, the same order of decisions: the
+    // episodes are the same, decision for decision.
+    assert_eq!(dds_episodes, inproc_episodes);
+}
+
+/// The rows of an episodes.csv without the two columns the DDS engine
+/// cannot observe (off-target pops and failed moves are on no topic).
+fn episodes_without_unobserved(path: &std::path::Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines().map(|l| l.split(',').map(str::to_owned).collect::<Vec<_>>());
+    let header = lines.next().unwrap();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| !["off_target_pops", "failed_moves"].contains(&header[i].as_str()))
+        .collect();
+    std::iter::once(header).chain(lines).map(|row| keep.iter().map(|&i| row[i].clone()).collect()).collect()
 }
 
 #[test]

@@ -194,6 +194,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let goal_timeout = Duration::from_secs_f64(ros.f64("lockstep_goal_timeout_s").max(0.0));
     let mut pending_ack: Option<(f64, Instant)> = None;
     let mut acked = f64::NAN;
+    // Where the scan of the current tick's finished moves goes on.
+    let mut scan_from: Option<usize> = None;
 
     let publish_status = |server: &MoveServer, current: &Option<Goal>, done: &VecDeque<Goal>| {
         let list = current.iter().chain(done.iter()).map(|g| GoalStatus {
@@ -236,7 +238,28 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 let _ = reward_pubs[pop.uav].publish(perpetua_graph::messages::reward_message(&core, pop, t));
             }
             bubbles_dirty |= !laws.pops.is_empty() || !laws.relapses.is_empty();
-            for uav in 0..n {
+            scan_from = Some(0);
+        }
+
+        if lockstep && tick.is_some() {
+            pending_ack = Some((now, Instant::now()));
+        }
+
+        // The moves that end at this tick, finished in UAV order. In lockstep
+        // the scan pauses after each until that UAV has its next goal and
+        // its new state is out, as the in-process engine lets each UAV
+        // decide before it finishes the next one's move: UAV 1 decides
+        // knowing UAV 0's new target, and UAV 0 while UAV 1 still flies.
+        let forced = pending_ack.is_some_and(|(_, since)| since.elapsed() > goal_timeout);
+        let resume = match scan_from {
+            Some(0) => true,
+            Some(from) => !lockstep || forced || core.active_move(from - 1).is_some(),
+            None => false,
+        };
+        if let Some(from) = scan_from.filter(|_| resume) {
+            scan_from = None;
+            let t = now;
+            for uav in from..n {
                 if let Some(result) = core.finish_move(uav, t, &positions) {
                     let status =
                         if result.success() { GoalStatusEnum::Succeeded } else { GoalStatusEnum::Aborted };
@@ -256,15 +279,15 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         &result,
                     );
                     publish_status(&move_servers[uav], &goals[uav], &finished[uav]);
+                    if lockstep && !forced && uav + 1 < n {
+                        scan_from = Some(uav + 1);
+                        break;
+                    }
                 } else if let (Some(g), Some((p, left))) = (&goals[uav], core.feedback(uav, &positions)) {
                     let _ = move_servers[uav]
                         .send_feedback(g.id, Move_Feedback { position: point(&p), distance_left: left });
                 }
             }
-        }
-
-        if lockstep && tick.is_some() {
-            pending_ack = Some((now, Instant::now()));
         }
 
         // Goals, results and cancels of each UAV's move action.
@@ -362,7 +385,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             }
         }
 
-        if let Some((t, since)) = pending_ack {
+        if let Some((t, since)) = pending_ack.filter(|_| scan_from.is_none()) {
             let all_moving = (0..n).all(|u| core.active_move(u).is_some());
             if all_moving || since.elapsed() > goal_timeout {
                 if !all_moving {

@@ -36,6 +36,11 @@ pub fn params() -> Vec<ParamSpec> {
             P::String("enhanced".into()),
             "enhanced (Fast DDS, Jazzy's default) or cyclone",
         ),
+        ParamSpec::new(
+            "lockstep",
+            P::Boolean(false),
+            "decide first only once every lower-numbered UAV is moving, as the in-process engine does",
+        ),
     ]);
     p
 }
@@ -67,6 +72,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let algorithm =
         Algorithm::from_name(&ros.string("algorithm")).map_err(|e| anyhow!("parameter 'algorithm': {e}"))?;
     let mapping = service_mapping(&ros.string("service_mapping"))?;
+    let lockstep = matches!(ros.param("lockstep"), P::Boolean(true));
     let grid = config.world.grid.clone();
     let bubbles = config.world.bubbles.len();
     let space = StateSpace::new(&grid, bubbles).expect("checked by the config loader");
@@ -109,15 +115,19 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut states: Vec<Option<UavStateMsg>> = vec![None; n];
     let mut sim_now = 0.0;
     let mut phase = Phase::Start;
-    loop {
-        let mut idle = true;
+    let take_states = |ros: &RosNode, states: &mut Vec<Option<UavStateMsg>>| {
+        let mut any = false;
         for (j, sub) in state_subs.iter().enumerate() {
-            idle &= !ros.take_all(sub, &format!("state of UAV {j}"), |m| {
+            any |= ros.take_all(sub, &format!("state of UAV {j}"), |m| {
                 state_of_message(&grid, bubbles, &m)?;
                 states[j] = Some(m);
                 Ok(())
             });
         }
+        any
+    };
+    loop {
+        let mut idle = !take_states(&ros, &mut states);
         while let Ok(Some((c, _))) = clock_sub.take() {
             sim_now = seconds(&c.clock);
         }
@@ -148,7 +158,13 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     Phase::Retry { at } => at.elapsed() > Duration::from_millis(100),
                     _ => true,
                 };
-                if let (true, Some(m)) = (ready, &states[uav]) {
+                // In lockstep the UAVs decide first in id order, each
+                // knowing the targets of those before it.
+                let my_turn = !lockstep
+                    || !matches!(phase, Phase::Start)
+                    || (0..uav).all(|j| states[j].as_ref().is_some_and(|m| m.moving))
+                        && states.iter().all(Option::is_some);
+                if let (true, true, Some(m)) = (ready, my_turn, &states[uav]) {
                     if !m.moving {
                         let state = state_of_message(&grid, bubbles, m).expect("checked on receipt");
                         next = Some((state, seconds(&m.header.stamp).max(sim_now)));
@@ -208,6 +224,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             },
         }
         if let Some((state, t)) = next {
+            // The action server publishes another UAV's new target before
+            // it releases the result that lets this one decide: take what
+            // came in meanwhile.
+            take_states(&ros, &mut states);
             let (decision, sent) = send(&mut controller, &state, t, &states);
             match sent {
                 Ok((request, goal)) => {
