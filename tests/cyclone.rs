@@ -157,6 +157,18 @@ fn a_cyclone_client_sends_a_move_goal_through_the_action_services_and_topics() {
         .map(|s| s[1].as_i64().unwrap())
         .collect();
     assert!(statuses.contains(&2) && statuses.last() == Some(&4), "statuses of goal 2: {statuses:?}");
+    // CancelGoal: ERROR_UNKNOWN_GOAL_ID (2) for another goal's id, then
+    // ERROR_NONE (0) with the goal canceling; its result STATUS_CANCELED (5).
+    assert_eq!(
+        got["cancels"],
+        serde_json::json!([
+            {"return_code": 2, "canceling": []},
+            {"return_code": 0, "canceling": [3]},
+        ]),
+        "{got}"
+    );
+    assert_eq!(got["canceled_result"]["status"], 5, "{got}");
+    assert_eq!(got["canceled_result"]["message"], "canceled", "{got}");
 }
 
 /// A convention ros2-client cannot serve: its built-in parameter services

@@ -17,7 +17,7 @@ use perpetua_msgs::perpetua_msgs::srv::{
 use perpetua_msgs::ros2::{action_type_name, message_type_name, service_type_name};
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use ros2_client::action::{ActionClient, ActionClientQosPolicies};
-use ros2_client::action_msgs::GoalStatusEnum;
+use ros2_client::action_msgs::{CancelGoalResponseEnum, GoalStatusEnum};
 use ros2_client::rcl_interfaces::{
     GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
 };
@@ -205,13 +205,24 @@ fn a_move_goal_from_a_test_client_moves_the_uav_and_returns_the_state_reached() 
     assert_eq!((r.state.waypoint.x, r.state.waypoint.y, r.state.waypoint.z), (-2.0, 0.0, 3.0));
     assert_eq!(r.state.time_rewards.len(), 3);
 
-    // Cancel stops a move: back towards (-2, 1, 3), canceled at once.
+    // A cancel that names another goal cancels nothing; one that names
+    // the goal stops the move: back towards (-2, 1, 3), canceled at once.
     let id = send(&client, step("move_forward")).expect("accepted");
+    let cancel = client.cancel_goal(ros2_client::action::GoalId::new_random()).unwrap();
+    let response = until("the cancel response", 10, || client.receive_cancel_response(cancel).unwrap());
+    assert_eq!(response.return_code, CancelGoalResponseEnum::UnknownGoal);
+    assert!(response.goals_canceling.is_empty());
     let cancel = client.cancel_goal(id).unwrap();
-    until("the cancel response", 10, || client.receive_cancel_response(cancel).unwrap());
+    let response = until("the cancel response", 10, || client.receive_cancel_response(cancel).unwrap());
+    assert_eq!(response.return_code, CancelGoalResponseEnum::None);
+    assert_eq!(response.goals_canceling.iter().map(|g| g.goal_id).collect::<Vec<_>>(), [id]);
     let (status, r) = result(&client, id, 10);
     assert_eq!(status, GoalStatusEnum::Canceled);
     assert!(!r.success && r.message.contains("canceled"), "{r:?}");
+    // The goal has ended: canceling it again says so.
+    let cancel = client.cancel_goal(id).unwrap();
+    let response = until("the cancel response", 10, || client.receive_cancel_response(cancel).unwrap());
+    assert_eq!(response.return_code, CancelGoalResponseEnum::GoalTerminated);
 }
 
 #[test]

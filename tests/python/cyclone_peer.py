@@ -14,7 +14,8 @@ usage: cyclone_peer.py MSGS_DIR MODE SECONDS   (domain: ROS_DOMAIN_ID)
           topics (rq|rr/uav_0/move/_action/send_goal|get_result with the
           same convention, rt/uav_0/move/_action/feedback and the
           transient-local status topic): one the server must reject, one
-          it must carry out; prints replies, feedback, statuses and result.
+          it must carry out, one it cancels (cancel_goal, action_msgs's
+          CancelGoal); prints replies, feedback, statuses and results.
   parameters: calls /physics/get_parameters with the rmw_cyclonedds
           convention for SECONDS, as `ros2 param get` under rmw_cyclonedds
           would; prints whether a matching reply came, and how many poses
@@ -122,10 +123,11 @@ elif mode == 'services':
 elif mode == 'action':
     base, action = '/uav_0/move/_action/', 'perpetua_msgs/action/Move'
     endpoints = {}
-    for part in ('send_goal', 'get_result'):
+    for part in ('send_goal', 'get_result', 'cancel_goal'):
         camel = ''.join(w.title() for w in part.split('_'))
-        req_t = types.cyclone_service(f'{action}_{camel}_Request')
-        rep_t = types.cyclone_service(f'{action}_{camel}_Response')
+        srv = 'action_msgs/srv/CancelGoal' if part == 'cancel_goal' else f'{action}_{camel}'
+        req_t = types.cyclone_service(f'{srv}_Request')
+        rep_t = types.cyclone_service(f'{srv}_Response')
         w = DataWriter(dp, Topic(dp, f'rq{base}{part}Request', req_t, qos=stream), qos=stream)
         r = DataReader(dp, Topic(dp, f'rr{base}{part}Reply', rep_t, qos=stream), qos=stream)
         endpoints[part] = (req_t, w, r)
@@ -184,6 +186,18 @@ elif mode == 'action':
     got['result'] = None if rep is None else {
         'status': rep.status, 'success': rep.result.success, 'message': rep.result.message,
         'waypoint': [rep.result.state.waypoint.x, rep.result.state.waypoint.y, rep.result.state.waypoint.z]}
+    # A third goal, back to (-2, 1, 3), canceled: first by a cancel that
+    # names another goal (nothing canceled), then by its own id.
+    info_t, time_t = types.get('action_msgs/msg/GoalInfo'), types.get('builtin_interfaces/msg/Time')
+    zero = time_t(sec=0, nanosec=0)
+    call('send_goal', False, 5, goal_id=uuid(3), goal=goal_t(move='', target=point_t(x=-2.0, y=1.0, z=3.0)))
+    got['cancels'] = []
+    for k in (9, 3):
+        rep = call('cancel_goal', False, 5, goal_info=info_t(goal_id=uuid(k), stamp=zero))
+        got['cancels'].append(None if rep is None else {
+            'return_code': rep.return_code, 'canceling': [g.goal_id.uuid[0] for g in rep.goals_canceling]})
+    rep = call('get_result', False, 10, goal_id=uuid(3))
+    got['canceled_result'] = None if rep is None else {'status': rep.status, 'message': rep.result.message}
     end = time.time() + 1
     while time.time() < end:
         watch()

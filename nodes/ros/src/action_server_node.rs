@@ -350,12 +350,23 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     );
                 }
             }
-            while let Ok(Some((req_id, _request))) = server.receive_cancel_request() {
+            while let Ok(Some((req_id, request))) = server.receive_cancel_request() {
                 idle = false;
-                // One goal at a time per UAV: a cancel request cancels it.
-                let response = match (&goals[uav], core.cancel_move(uav, now, &positions)) {
-                    (Some(g), Some((result, hold))) => {
-                        let info = GoalInfo { goal_id: g.id, stamp: g.accepted };
+                use ros2_client::action_msgs::{CancelGoalResponse, CancelGoalResponseEnum as Code};
+                let Some(named) = cancel_request_goal(&request) else {
+                    ros.log(
+                        LogLevel::Warn,
+                        &format!("dropped a cancel request for UAV {uav}: not decodable"),
+                    );
+                    continue;
+                };
+                // One goal at a time per UAV: the current one, if the
+                // request names it (by id, by time, or all goals).
+                let current = goals[uav].as_ref().filter(|g| named.cancels(g.id, g.accepted));
+                let named_current = current.map(|g| (g.id, g.accepted));
+                let canceled = named_current.and_then(|g| Some((g, core.cancel_move(uav, now, &positions)?)));
+                let response = match canceled {
+                    Some(((goal_id, stamp), (result, hold))) => {
                         let _ = setpoint_pubs[uav]
                             .publish(PointStamped { header: header(now), point: point(&hold) });
                         complete(
@@ -370,15 +381,23 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                             GoalStatusEnum::Canceled,
                             &result,
                         );
-                        ros2_client::action_msgs::CancelGoalResponse {
-                            return_code: ros2_client::action_msgs::CancelGoalResponseEnum::None,
-                            goals_canceling: vec![info],
+                        CancelGoalResponse {
+                            return_code: Code::None,
+                            goals_canceling: vec![GoalInfo { goal_id, stamp }],
                         }
                     }
-                    _ => ros2_client::action_msgs::CancelGoalResponse {
-                        return_code: ros2_client::action_msgs::CancelGoalResponseEnum::UnknownGoal,
-                        goals_canceling: vec![],
-                    },
+                    // As rcl answers: a named goal that already ended, one
+                    // never seen, or nothing to cancel.
+                    None => {
+                        let return_code = match named.goal_id {
+                            Some(id) if finished[uav].iter().any(|g| *g.id.uuid.as_bytes() == id) => {
+                                Code::GoalTerminated
+                            }
+                            Some(_) => Code::UnknownGoal,
+                            None => Code::Rejected,
+                        };
+                        CancelGoalResponse { return_code, goals_canceling: vec![] }
+                    }
                 };
                 let _ = server.send_cancel_response(req_id, response);
                 publish_status(server, &goals[uav], &finished[uav]);
@@ -495,4 +514,65 @@ fn complete(
         done.pop_front();
     }
     done.push_back(g);
+}
+
+/// What a cancel request names, as the ROS 2 action protocol reads it:
+/// a goal id (none: every goal) and a time (none: whenever accepted).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CancelTarget {
+    goal_id: Option<[u8; 16]>,
+    accepted_up_to_ns: Option<i64>,
+}
+
+impl CancelTarget {
+    /// Whether the request cancels the goal `id` accepted at `accepted`:
+    /// both zero cancels all; an id cancels that goal; a time cancels the
+    /// goals accepted at or before it; both, either.
+    fn cancels(&self, id: GoalId, accepted: ros2_client::builtin_interfaces::Time) -> bool {
+        match (self.goal_id, self.accepted_up_to_ns) {
+            (None, None) => true,
+            (named, up_to) => {
+                named == Some(*id.uuid.as_bytes()) || up_to.is_some_and(|t| accepted.to_nanos() <= t)
+            }
+        }
+    }
+}
+
+/// The goal info of a cancel request. ros2-client keeps the request's
+/// field private, but the request is a `GoalInfo` on the wire: encode it
+/// and read it back as perpetua-msgs' `action_msgs/msg/GoalInfo`.
+fn cancel_request_goal(request: &ros2_client::action_msgs::CancelGoalRequest) -> Option<CancelTarget> {
+    let bytes = perpetua_msgs::to_cdr(request).ok()?;
+    let info: perpetua_msgs::action_msgs::msg::GoalInfo = perpetua_msgs::from_cdr(&bytes).ok()?;
+    let ns = i64::from(info.stamp.sec) * 1_000_000_000 + i64::from(info.stamp.nanosec);
+    Some(CancelTarget {
+        goal_id: Some(info.goal_id.uuid).filter(|id| *id != [0; 16]),
+        accepted_up_to_ns: Some(ns).filter(|&t| t != 0),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ros2_client::builtin_interfaces::Time;
+
+    fn request(id: GoalId, stamp_ns: i64) -> ros2_client::action_msgs::CancelGoalRequest {
+        // Built as ros2-client's action client builds one.
+        let info = GoalInfo { goal_id: id, stamp: Time::from_nanos(stamp_ns) };
+        let bytes = perpetua_msgs::to_cdr(&info).unwrap();
+        cdr_encoding::from_bytes::<_, byteorder::LittleEndian>(&bytes[4..]).unwrap().0
+    }
+
+    #[test]
+    fn a_cancel_request_names_goals_as_the_action_protocol_says() {
+        let (a, b) = (GoalId::new_random(), GoalId::new_random());
+        let accepted = Time::from_nanos(5_000_000_000);
+        let read = |id, ns| cancel_request_goal(&request(id, ns)).unwrap();
+        assert!(read(GoalId::ZERO, 0).cancels(a, accepted), "all goals");
+        assert!(read(a, 0).cancels(a, accepted) && !read(b, 0).cancels(a, accepted), "by id");
+        assert!(read(GoalId::ZERO, 5_000_000_000).cancels(a, accepted), "accepted at the time");
+        assert!(!read(GoalId::ZERO, 4_999_999_999).cancels(a, accepted), "accepted after it");
+        assert!(read(b, 6_000_000_000).cancels(a, accepted), "another id, but accepted before the time");
+        assert_eq!(read(a, 0).goal_id, Some(*a.uuid.as_bytes()));
+    }
 }
