@@ -31,8 +31,13 @@ fn python() -> PathBuf {
     }
 }
 
-fn peer(domain: u16, mode: &str, seconds: &str, config: &std::path::Path) -> Output {
+/// Runs the Cyclone peer in `mode` on `domain`, with the loopback
+/// configuration.
+fn peer(domain: u16, mode: &str, seconds: &str) -> Output {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("cyclone.xml");
+    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
     Command::new(python())
         .arg(root.join("tests/python/cyclone_peer.py"))
         .arg(root.join("msgs"))
@@ -51,11 +56,8 @@ fn json(out: &Output) -> serde_json::Value {
 #[test]
 fn a_cyclone_peer_decodes_the_state_and_reward_topics() {
     let domain = domain(0);
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("cyclone.xml");
-    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
     let _launch = start(domain, &["launch", "--duration", "40", "--rtf", "4", "--no-record"]);
-    let got = json(&peer(domain, "listen", "9", &config));
+    let got = json(&peer(domain, "listen", "9"));
     for u in 0..2 {
         let states = got["states"][u].as_array().unwrap();
         assert!(states.len() >= 20, "UAV {u}: {} states", states.len());
@@ -85,12 +87,9 @@ fn a_cyclone_peer_decodes_the_state_and_reward_topics() {
 #[test]
 fn the_physics_follows_a_clock_published_by_cyclone() {
     let domain = domain(1);
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("cyclone.xml");
-    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
     let _physics =
         node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]", "-p", "clock_source:=external"]);
-    let got = json(&peer(domain, "clock", "6", &config));
+    let got = json(&peer(domain, "clock", "6"));
     let published = got["published_up_to"].as_f64().unwrap();
     let stamps: Vec<f64> =
         got["pose_stamps"].as_array().unwrap().iter().map(|s| s.as_f64().unwrap()).collect();
@@ -105,12 +104,9 @@ fn the_physics_follows_a_clock_published_by_cyclone() {
 #[test]
 fn a_cyclone_client_calls_the_bubble_services_with_the_cyclone_mapping() {
     let domain = domain(2);
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("cyclone.xml");
-    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
     let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", "service_mapping:=cyclone"]);
     let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
-    let got = json(&peer(domain, "services", "0", &config));
+    let got = json(&peer(domain, "services", "0"));
     let r = got.as_array().unwrap();
     let ok = |i: usize| r[i]["success"].as_bool().unwrap();
     let msg = |i: usize| r[i]["status_message"].as_str().unwrap().to_owned();
@@ -124,12 +120,9 @@ fn a_cyclone_client_calls_the_bubble_services_with_the_cyclone_mapping() {
 #[test]
 fn a_cyclone_client_sends_a_move_goal_through_the_action_services_and_topics() {
     let domain = domain(3);
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("cyclone.xml");
-    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
     let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", "service_mapping:=cyclone"]);
     let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
-    let got = json(&peer(domain, "action", "0", &config));
+    let got = json(&peer(domain, "action", "0"));
     assert_eq!(got["rejected"]["accepted"], false, "{got}");
     assert_eq!(got["accepted"]["accepted"], true, "{got}");
     assert!(got["accepted"]["stamp"].as_f64().unwrap() >= 0.0, "{got}");
@@ -180,11 +173,8 @@ fn a_cyclone_client_sends_a_move_goal_through_the_action_services_and_topics() {
 #[test]
 fn parameter_services_do_not_answer_the_cyclone_convention() {
     let domain = domain(4);
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("cyclone.xml");
-    std::fs::write(&config, CYCLONE_LOOPBACK).unwrap();
     let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
-    let got = json(&peer(domain, "parameters", "6", &config));
+    let got = json(&peer(domain, "parameters", "6"));
     assert!(got["requests"].as_u64().unwrap() >= 10, "{got}");
     assert_eq!(got["reply"], serde_json::Value::Null, "a Cyclone-convention reply: {got}");
     assert!(got["poses_after"].as_u64().unwrap() >= 10, "the physics stopped: {got}");

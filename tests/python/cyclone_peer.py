@@ -53,6 +53,38 @@ def stamp(h):
     return h.stamp.sec + h.stamp.nanosec * 1e-9
 
 
+class Client:
+    """A service client with rmw_cyclonedds's convention: requests on
+    rq/<name>Request and replies on rr/<name>Reply, each with a {u64 client
+    guid, i64 sequence number} header before the payload."""
+
+    guid = 0x5EED_0000_0000_0001
+    sequence = 0
+
+    def __init__(self, name, srv):
+        self.request_t = types.cyclone_service(f'{srv}_Request')
+        reply_t = types.cyclone_service(f'{srv}_Response')
+        self.writer = DataWriter(dp, Topic(dp, f'rq{name}Request', self.request_t, qos=stream), qos=stream)
+        self.reader = DataReader(dp, Topic(dp, f'rr{name}Reply', reply_t, qos=stream), qos=stream)
+
+    def call(self, total, each, poll=lambda: None, **fields):
+        """The reply to a request sent every `each` seconds for at most
+        `total` (the first may be lost before the server has matched), or
+        None; `poll` runs while waiting."""
+        end = time.time() + total
+        while time.time() < end:
+            Client.sequence += 1
+            self.writer.write(self.request_t(client_guid=self.guid, sequence=Client.sequence, **fields))
+            wait = min(end, time.time() + each)
+            while time.time() < wait:
+                poll()
+                for rep in self.reader.take(N=10):
+                    if rep.client_guid == self.guid and rep.sequence == Client.sequence:
+                        return rep
+                time.sleep(0.005)
+        return None
+
+
 if mode == 'listen':
     states = [reader(f'/uav_{u}', 'perpetua_msgs/msg/UavState', latched) for u in (0, 1)]
     rewards = [reader(f'/uav{u}_reward_collected', 'perpetua_msgs/msg/RewardCollected', latched) for u in (0, 1)]
@@ -85,32 +117,13 @@ elif mode == 'clock':
         seen.extend(stamp(p.header) for p in poses.take(N=1000))
     print(json.dumps({'published_up_to': t, 'pose_stamps': seen}))
 elif mode == 'services':
-    guid = 0x5EED_0000_0000_0001
-    calls = {}
-    for srv in ('DeleteModel', 'AddModel'):
-        base = 'delete_model' if srv == 'DeleteModel' else 'add_model'
-        req_t = types.cyclone_service(f'perpetua_msgs/srv/{srv}_Request')
-        rep_t = types.cyclone_service(f'perpetua_msgs/srv/{srv}_Response')
-        w = DataWriter(dp, Topic(dp, f'rq/{base}Request', req_t, qos=stream), qos=stream)
-        r = DataReader(dp, Topic(dp, f'rr/{base}Reply', rep_t, qos=stream), qos=stream)
-        calls[srv] = (req_t, w, r)
+    clients = {srv: Client(f'/{name}', f'perpetua_msgs/srv/{srv}')
+               for srv, name in (('DeleteModel', 'delete_model'), ('AddModel', 'add_model'))}
     point_t = types.get('geometry_msgs/msg/Point')
-    seq = 0
 
     def call(srv, retry, **fields):
-        global seq
-        req_t, w, r = calls[srv]
-        end = time.time() + (20 if retry else 5)
-        while time.time() < end:
-            seq += 1
-            w.write(req_t(client_guid=guid, sequence=seq, **fields))
-            wait = time.time() + (0.5 if retry else 5)
-            while time.time() < wait:
-                for rep in r.take(N=10):
-                    if rep.client_guid == guid and rep.sequence == seq:
-                        return {'success': rep.success, 'status_message': rep.status_message}
-                time.sleep(0.005)
-        return None
+        rep = clients[srv].call(20, 0.5, **fields) if retry else clients[srv].call(5, 5, **fields)
+        return None if rep is None else {'success': rep.success, 'status_message': rep.status_message}
 
     out = [
         call('DeleteModel', True, name='bubble_9'),
@@ -122,20 +135,13 @@ elif mode == 'services':
     print(json.dumps(out))
 elif mode == 'action':
     base, action = '/uav_0/move/_action/', 'perpetua_msgs/action/Move'
-    endpoints = {}
-    for part in ('send_goal', 'get_result', 'cancel_goal'):
-        camel = ''.join(w.title() for w in part.split('_'))
-        srv = 'action_msgs/srv/CancelGoal' if part == 'cancel_goal' else f'{action}_{camel}'
-        req_t = types.cyclone_service(f'{srv}_Request')
-        rep_t = types.cyclone_service(f'{srv}_Response')
-        w = DataWriter(dp, Topic(dp, f'rq{base}{part}Request', req_t, qos=stream), qos=stream)
-        r = DataReader(dp, Topic(dp, f'rr{base}{part}Reply', rep_t, qos=stream), qos=stream)
-        endpoints[part] = (req_t, w, r)
+    clients = {part: Client(base + part, 'action_msgs/srv/CancelGoal' if part == 'cancel_goal'
+                            else f"{action}_{''.join(w.title() for w in part.split('_'))}")
+               for part in ('send_goal', 'get_result', 'cancel_goal')}
     feedback = reader(base + 'feedback', f'{action}_FeedbackMessage', stream)
     status = reader(base + 'status', 'action_msgs/msg/GoalStatusArray', latched)
     uuid_t, point_t, goal_t = (types.get(n) for n in (
         'unique_identifier_msgs/msg/UUID', 'geometry_msgs/msg/Point', f'{action}_Goal'))
-    guid, seq = 0x5EED_0000_0000_0002, 0
     got = {'feedback': [], 'status': []}
 
     def uuid(k):
@@ -150,20 +156,8 @@ elif mode == 'action':
             got['status'].append([[st.goal_info.goal_id.uuid[0], st.status] for st in a.status_list])
 
     def call(part, retry, timeout, **fields):
-        global seq
-        req_t, w, r = endpoints[part]
-        end = time.time() + (20 if retry else timeout)
-        while time.time() < end:
-            seq += 1
-            w.write(req_t(client_guid=guid, sequence=seq, **fields))
-            wait = time.time() + (0.5 if retry else timeout)
-            while time.time() < wait:
-                watch()
-                for rep in r.take(N=10):
-                    if rep.client_guid == guid and rep.sequence == seq:
-                        return rep
-                time.sleep(0.005)
-        return None
+        return clients[part].call(20, 0.5, watch, **fields) if retry else \
+            clients[part].call(timeout, timeout, watch, **fields)
 
     # As a user would wait for `ros2 topic echo /uav_0 --once`: the server
     # publishes the state once the physics has reported a pose.
@@ -204,24 +198,10 @@ elif mode == 'action':
         time.sleep(0.01)
     print(json.dumps(got))
 elif mode == 'parameters':
-    req_t = types.cyclone_service('rcl_interfaces/srv/GetParameters_Request')
-    rep_t = types.cyclone_service('rcl_interfaces/srv/GetParameters_Response')
-    w = DataWriter(dp, Topic(dp, 'rq/physics/get_parametersRequest', req_t, qos=stream), qos=stream)
-    r = DataReader(dp, Topic(dp, 'rr/physics/get_parametersReply', rep_t, qos=stream), qos=stream)
+    client = Client('/physics/get_parameters', 'rcl_interfaces/srv/GetParameters')
     poses = reader('/uav_0/pose', 'geometry_msgs/msg/PoseStamped', stream)
-    guid, seq, reply, samples = 0x5EED_0000_0000_0003, 0, None, 0
-    end = time.time() + seconds
-    while time.time() < end and reply is None:
-        seq += 1
-        w.write(req_t(client_guid=guid, sequence=seq, names=['real_time_factor']))
-        wait = time.time() + 0.5
-        while time.time() < wait and reply is None:
-            for rep in r.take(N=10):
-                samples += 1
-                if rep.client_guid == guid and rep.sequence == seq:
-                    reply = [v.double_value for v in rep.values]
-            time.sleep(0.005)
+    rep = client.call(seconds, 0.5, names=['real_time_factor'])
     poses.take(N=10000)
     time.sleep(1)
-    print(json.dumps({'requests': seq, 'reply': reply, 'reply_samples': samples,
+    print(json.dumps({'requests': Client.sequence, 'reply': None if rep is None else [v.double_value for v in rep.values],
                       'poses_after': len(poses.take(N=10000))}))
