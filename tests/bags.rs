@@ -1,23 +1,14 @@
 //! Bags of the in-process engine read by independent readers (Python
 //! mcap + mcap-ros2-support, rosbags), and a torn bag streamed and repaired.
 
+mod common;
+use common::python;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use perpetua_graph::bag;
 use perpetua_msgs::RosMessage;
-
-fn python() -> PathBuf {
-    match std::env::var("PERPETUA_PYTHON") {
-        Ok(p) => p.into(),
-        Err(_) => {
-            let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-            assert!(venv.exists(), "run `bash tests/run.sh`, which installs the Python readers into .venv");
-            venv
-        }
-    }
-}
 
 /// Every message of a bag decoded by the Rust types, as JSON lines.
 fn expected(bag_dir: &Path, limit: Option<usize>) -> String {

@@ -20,17 +20,6 @@ const CYCLONE_LOOPBACK: &str = r#"<CycloneDDS xmlns="https://cdds.io/config"><Do
     <Peers><Peer Address="127.0.0.1"/></Peers></Discovery>
 </Domain></CycloneDDS>"#;
 
-fn python() -> PathBuf {
-    match std::env::var("PERPETUA_PYTHON") {
-        Ok(p) => p.into(),
-        Err(_) => {
-            let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-            assert!(venv.exists(), "run `bash tests/run.sh`, which installs cyclonedds into .venv");
-            venv
-        }
-    }
-}
-
 /// Runs the Cyclone peer in `mode` on `domain`, with the loopback
 /// configuration.
 fn peer(domain: u16, mode: &str, seconds: &str) -> Output {

@@ -9,7 +9,6 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use perpetua_msgs::perpetua_msgs::msg::{Bubbles, LearningTelemetry, RewardCollected};
-use perpetua_msgs::ros2::message_type_name;
 
 fn seconds(t: &perpetua_msgs::builtin_interfaces::msg::Time) -> f64 {
     f64::from(t.sec) + f64::from(t.nanosec) * 1e-9
@@ -22,25 +21,10 @@ fn an_episode_over_dds_moves_learns_pops_and_relapses() {
     let mut telemetry = Vec::new();
     let mut rewards = Vec::new();
     for uav in 0..2 {
-        let t = node
-            .create_topic(
-                &name(&format!("/uav_{uav}/telemetry")),
-                message_type_name::<LearningTelemetry>(),
-                &keep_all(),
-            )
-            .unwrap();
-        telemetry.push(node.create_subscription::<LearningTelemetry>(&t, Some(keep_all())).unwrap());
-        let t = node
-            .create_topic(
-                &name(&format!("/uav{uav}_reward_collected")),
-                message_type_name::<RewardCollected>(),
-                &keep_all(),
-            )
-            .unwrap();
-        rewards.push(node.create_subscription::<RewardCollected>(&t, Some(keep_all())).unwrap());
+        telemetry.push(subscribe_all::<LearningTelemetry>(&mut node, &format!("/uav_{uav}/telemetry")));
+        rewards.push(subscribe_all::<RewardCollected>(&mut node, &format!("/uav{uav}_reward_collected")));
     }
-    let t = node.create_topic(&name("/bubbles"), message_type_name::<Bubbles>(), &keep_all()).unwrap();
-    let bubbles_sub = node.create_subscription::<Bubbles>(&t, Some(keep_all())).unwrap();
+    let bubbles_sub = subscribe_all::<Bubbles>(&mut node, "/bubbles");
 
     let bags = tempfile::tempdir().unwrap();
     let bag_dir = bags.path().join("episode");
@@ -228,14 +212,7 @@ fn nodes_started_from_the_params_file_run_an_episode() {
     let mut node = test_node(domain, "params_observer");
     let mut subs = Vec::new();
     for uav in 0..2 {
-        let t = node
-            .create_topic(
-                &name(&format!("/uav_{uav}/telemetry")),
-                message_type_name::<LearningTelemetry>(),
-                &keep_all(),
-            )
-            .unwrap();
-        subs.push(node.create_subscription::<LearningTelemetry>(&t, Some(keep_all())).unwrap());
+        subs.push(subscribe_all::<LearningTelemetry>(&mut node, &format!("/uav_{uav}/telemetry")));
     }
     let with = |program: &str, name: &str, extra: &[&str]| {
         let mut args =
@@ -328,12 +305,8 @@ fn a_replayed_bag_reaches_a_live_subscriber_with_the_same_messages() {
     let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bags/sample_q_htn");
     let recorded = perpetua_graph::bag::read(&sample).unwrap();
     let mut node = test_node(domain, "replay_listener");
-    let t = node
-        .create_topic(&name("/uav_0/telemetry"), message_type_name::<LearningTelemetry>(), &keep_all())
-        .unwrap();
-    let telemetry = node.create_subscription::<LearningTelemetry>(&t, Some(keep_all())).unwrap();
-    let t = node.create_topic(&name("/bubbles"), message_type_name::<Bubbles>(), &keep_all()).unwrap();
-    let bubbles = node.create_subscription::<Bubbles>(&t, Some(keep_all())).unwrap();
+    let telemetry = subscribe_all::<LearningTelemetry>(&mut node, "/uav_0/telemetry");
+    let bubbles = subscribe_all::<Bubbles>(&mut node, "/bubbles");
     let mut replay = start(domain, &["replay", sample.to_str().unwrap(), "--rate", "8"]);
     let (mut got_t, mut got_b) = (Vec::new(), Vec::new());
     let status = loop {

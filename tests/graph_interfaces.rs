@@ -77,8 +77,7 @@ fn any_ros_client_pops_and_restores_bubbles_and_bad_requests_are_refused() {
         client(&mut node, "/delete_model", &service_type_name::<DeleteModel>());
     let add: Client<AddModel_Request, AddModel_Response> =
         client(&mut node, "/add_model", &service_type_name::<AddModel>());
-    let t = node.create_topic(&name("/bubbles"), message_type_name::<Bubbles>(), &keep_all()).unwrap();
-    let bubbles = node.create_subscription::<Bubbles>(&t, Some(keep_all())).unwrap();
+    let bubbles = subscribe_all::<Bubbles>(&mut node, "/bubbles");
 
     let r = call_retrying(&delete, DeleteModel_Request { name: "bubble_9".into() });
     assert!(!r.success && r.status_message.contains("no bubble named 'bubble_9'"), "{r:?}");
@@ -154,8 +153,7 @@ fn step(m: &str) -> Move_Goal {
 /// Waits until the action server publishes UAV 0's state (it is up and
 /// has a pose), then a little longer for the action's endpoints to match.
 fn wait_for_server(node: &mut Node) {
-    let t = node.create_topic(&name("/uav_0"), message_type_name::<UavState>(), &keep_all()).unwrap();
-    let states = node.create_subscription::<UavState>(&t, Some(keep_all())).unwrap();
+    let states = subscribe_all::<UavState>(node, "/uav_0");
     until("UAV 0's state", 30, || states.take().ok().flatten());
     std::thread::sleep(Duration::from_millis(1500));
 }
@@ -169,15 +167,7 @@ fn a_move_goal_from_a_test_client_moves_the_uav_and_returns_the_state_reached() 
     let client = move_client(&mut node);
     wait_for_server(&mut node);
 
-    let t = node
-        .create_topic(
-            &name("/rosout"),
-            message_type_name::<perpetua_msgs::rcl_interfaces::msg::Log>(),
-            &keep_all(),
-        )
-        .unwrap();
-    let rosout =
-        node.create_subscription::<perpetua_msgs::rcl_interfaces::msg::Log>(&t, Some(keep_all())).unwrap();
+    let rosout = subscribe_all::<perpetua_msgs::rcl_interfaces::msg::Log>(&mut node, "/rosout");
     // Off the grid: x = -3 does not exist. The protocol has no field for
     // the reason: the action server logs it to /rosout.
     assert_eq!(send(&client, step("move_left")), None);
@@ -353,8 +343,7 @@ fn malformed_samples_are_dropped_and_the_nodes_keep_running() {
     // Both nodes still answer and the UAV is still where it was.
     let r = call(&delete, DeleteModel_Request { name: "bubble_1".into() });
     assert!(r.success, "{r:?}");
-    let t = node.create_topic(&name("/uav_0"), message_type_name::<UavState>(), &keep_all()).unwrap();
-    let states = node.create_subscription::<UavState>(&t, Some(keep_all())).unwrap();
+    let states = subscribe_all::<UavState>(&mut node, "/uav_0");
     let (s, _) = until("a fresh state", 10, || states.take().ok().flatten());
     assert!((s.position.x + 2.0).abs() < 0.1 && (s.position.z - 3.0).abs() < 0.1, "{s:?}");
 }

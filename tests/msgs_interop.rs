@@ -2,24 +2,14 @@
 //! independent implementations (Python rosbags and mcap-ros2-support),
 //! which build the types from the same files under msgs/.
 
+mod common;
+use common::python;
+
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::Command;
 
 use perpetua_msgs::{for_each_type, to_cdr, RosMessage, Sample};
-
-/// The Python that tests/run.sh set up with the pinned readers.
-pub fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("PERPETUA_PYTHON") {
-        return p.into();
-    }
-    let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    assert!(
-        venv.exists(),
-        "the interoperability tests need the Python readers: run `bash tests/run.sh`, which installs them into .venv"
-    );
-    venv
-}
 
 #[test]
 fn cdr_bytes_and_schemas_match_rosbags_and_mcap_ros2() {

@@ -85,17 +85,9 @@ impl Hosts {
     /// Starts `perpetua <args>` on host `host` (0: the hub), with SUBNET
     /// discovery.
     fn start(&self, host: usize, domain: u16, args: &[&str]) -> Process {
-        let child = Command::new(ip_program())
-            .args(["netns", "exec", &self.0[host]])
-            .arg(perpetua())
-            .args(args)
-            .env("ROS_DOMAIN_ID", domain.to_string())
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("ip netns exec starts");
-        Process(child)
+        let mut command = Command::new(ip_program());
+        command.args(["netns", "exec", &self.0[host]]).arg(perpetua()).args(args);
+        spawn_on(command, domain, "SUBNET")
     }
 }
 

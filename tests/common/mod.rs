@@ -47,14 +47,21 @@ impl Drop for Process {
 
 /// Starts `perpetua <args>` on `domain`, loopback only.
 pub fn start(domain: u16, args: &[&str]) -> Process {
-    let child = Command::new(perpetua())
-        .args(args)
+    let mut command = Command::new(perpetua());
+    command.args(args);
+    spawn_on(command, domain, "LOCALHOST")
+}
+
+/// Spawns `command` on `domain` with ROS 2's discovery range `range`
+/// (LOCALHOST or SUBNET), its log on the test's stderr.
+pub fn spawn_on(mut command: Command, domain: u16, range: &str) -> Process {
+    let child = command
         .env("ROS_DOMAIN_ID", domain.to_string())
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", range)
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
         .spawn()
-        .expect("perpetua starts");
+        .unwrap_or_else(|e| panic!("{command:?} does not start: {e}"));
     Process(child)
 }
 
@@ -80,6 +87,29 @@ pub fn keep_all() -> QosProfile {
     QosProfile::publisher_default()
         .durability(Durability::TransientLocal)
         .history(History::KeepLast { depth: 10_000 })
+}
+
+/// A subscription to `topic` that keeps everything (`keep_all`).
+pub fn subscribe_all<M>(node: &mut Node, topic: &str) -> ros2_client::Subscription<M>
+where
+    M: perpetua_msgs::RosMessage + serde::de::DeserializeOwned + 'static,
+{
+    let qos = keep_all();
+    let t = node.create_topic(&name(topic), perpetua_msgs::ros2::message_type_name::<M>(), &qos).unwrap();
+    node.create_subscription::<M>(&t, Some(qos)).unwrap()
+}
+
+/// The Python of the independent readers and peers: PERPETUA_PYTHON, set
+/// by tests/run.sh, or the .venv it makes.
+pub fn python() -> PathBuf {
+    match std::env::var("PERPETUA_PYTHON") {
+        Ok(p) => p.into(),
+        Err(_) => {
+            let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+            assert!(venv.exists(), "run `bash tests/run.sh`, which installs the Python packages into .venv");
+            venv
+        }
+    }
 }
 
 /// Reliable, volatile.
