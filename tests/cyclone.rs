@@ -23,6 +23,11 @@ const CYCLONE_LOOPBACK: &str = r#"<CycloneDDS xmlns="https://cdds.io/config"><Do
 /// Runs the Cyclone peer in `mode` on `domain`, with the loopback
 /// configuration.
 fn peer(domain: u16, mode: &str, seconds: &str) -> Output {
+    peer_with(domain, mode, seconds, &[])
+}
+
+/// The same, with more arguments for the mode.
+fn peer_with(domain: u16, mode: &str, seconds: &str, more: &[&str]) -> Output {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("cyclone.xml");
@@ -31,6 +36,7 @@ fn peer(domain: u16, mode: &str, seconds: &str) -> Output {
         .arg(root.join("tests/python/cyclone_peer.py"))
         .arg(root.join("msgs"))
         .args([mode, seconds])
+        .args(more)
         .env("ROS_DOMAIN_ID", domain.to_string())
         .env("CYCLONEDDS_URI", format!("file://{}", config.display()))
         .output()
@@ -167,4 +173,23 @@ fn parameter_services_do_not_answer_the_cyclone_convention() {
     assert!(got["requests"].as_u64().unwrap() >= 10, "{got}");
     assert_eq!(got["reply"], serde_json::Value::Null, "a Cyclone-convention reply: {got}");
     assert!(got["poses_after"].as_u64().unwrap() >= 10, "the physics stopped: {got}");
+}
+
+/// The README's `ros2 service call` and `ros2 action send_goal` lines, run
+/// as those commands would under rmw_cyclonedds against the graph the
+/// README says to start for them: a drift between the guide and the
+/// messages or nodes breaks this test.
+#[test]
+fn the_readmes_ros2_commands_work_against_the_graph() {
+    let domain = domain(5);
+    let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", "service_mapping:=cyclone"]);
+    let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
+    let readme = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("README.md");
+    let got = json(&peer_with(domain, "readme", "0", &[readme.to_str().unwrap()]));
+    let lines = got.as_array().unwrap();
+    let calls = lines.iter().filter(|l| l["line"].as_str().unwrap().contains("service call")).count();
+    assert!(calls >= 2 && lines.len() >= calls + 2, "{got:#}");
+    for l in lines {
+        assert_eq!(l["ok"], true, "{l}");
+    }
 }

@@ -16,6 +16,11 @@ usage: cyclone_peer.py MSGS_DIR MODE SECONDS   (domain: ROS_DOMAIN_ID)
           transient-local status topic): one the server must reject, one
           it must carry out, one it cancels (cancel_goal, action_msgs's
           CancelGoal); prints replies, feedback, statuses and results.
+  readme: runs the `ros2 service call` and `ros2 action send_goal` lines
+          of the README given as argv[4], as those commands would under
+          rmw_cyclonedds: each YAML payload filled into its type (the
+          other fields at their defaults), sent, and the reply (for a
+          goal, the result too) printed.
   parameters: calls /physics/get_parameters with the rmw_cyclonedds
           convention for SECONDS, as `ros2 param get` under rmw_cyclonedds
           would; prints whether a matching reply came, and how many poses
@@ -205,3 +210,48 @@ elif mode == 'parameters':
     time.sleep(1)
     print(json.dumps({'requests': Client.sequence, 'reply': None if rep is None else [v.double_value for v in rep.values],
                       'poses_after': len(poses.take(N=10000))}))
+elif mode == 'readme':
+    import re
+    from ruamel.yaml import YAML
+    command = re.compile(r'^ros2 (service call|action send_goal)( --feedback)? (\S+) (\S+) "(.*)"')
+    lines = [m for m in (command.match(line) for line in open(sys.argv[4]).read().splitlines()) if m]
+    state = reader('/uav_0', 'perpetua_msgs/msg/UavState', latched)
+    end = time.time() + 20
+    while time.time() < end and not state.take(N=1):
+        time.sleep(0.01)
+    clients, out = {}, []
+    for m in lines:
+        kind, name, typename, payload = m.group(1), m.group(3), m.group(4), YAML(typ='safe').load(m.group(5))
+        if kind == 'service call':
+            srv, base, first = typename, name, {'name': 'not_a_bubble'}
+        else:
+            srv, base, first = 'perpetua_msgs/action/Move_SendGoal', name + '/_action/send_goal', \
+                {'goal': {'move': 'not_a_move'}}
+        warm = [(base, srv, first)]
+        if kind != 'service call':
+            warm.append((name + '/_action/get_result', 'perpetua_msgs/action/Move_GetResult', {}))
+        for b, t, harmless in warm:
+            if b not in clients:
+                # A harmless first request (an unknown bubble, a goal the
+                # server rejects, the result of no goal), retried until
+                # the server has matched.
+                clients[b] = Client(b, t)
+                request = types.build(f'{t}_Request', harmless)
+                clients[b].call(20, 0.5, **{f: getattr(request, f) for f, _, _ in types.defs[f'{t}_Request']})
+        if kind == 'service call':
+            request = types.build(f'{srv}_Request', payload)
+            fields = {f: getattr(request, f) for f, _, _ in types.defs[f'{srv}_Request']}
+            rep = clients[base].call(5, 5, **fields)
+            out.append({'line': m.group(0), 'ok': rep is not None and rep.success,
+                        'reply': None if rep is None else rep.status_message})
+            continue
+        goal_id = types.get('unique_identifier_msgs/msg/UUID')(uuid=list(os.urandom(16)))
+        goal = types.build(f'{typename}_Goal', payload)
+        rep = clients[base].call(5, 5, goal_id=goal_id, goal=goal)
+        if rep is None or not rep.accepted:
+            out.append({'line': m.group(0), 'ok': False, 'reply': 'no reply' if rep is None else 'rejected'})
+            continue
+        rep = clients[name + '/_action/get_result'].call(30, 30, goal_id=goal_id)
+        out.append({'line': m.group(0), 'ok': rep is not None and rep.status == 4,
+                    'reply': None if rep is None else rep.result.message})
+    print(json.dumps(out))

@@ -98,6 +98,7 @@ class Types:
                 variants.append((_py(n) + '__cyclone', [('client_guid', 'types.uint64'), ('sequence', 'types.int64')]))
             for cls_name, prefix in variants:
                 self._emit(src, cls_name, f'{pkg}::{kind}::dds_::{short}_', prefix, defs[n])
+        self.defs = defs
         self.source = '\n'.join(src)
         self.namespace = {'__name__': 'perpetua_cyclone_types'}
         exec(compile(self.source, 'perpetua_cyclone_types', 'exec'), self.namespace)  # noqa: S102 - our own generated code
@@ -118,6 +119,38 @@ class Types:
                 ty = f'types.array[{ty}, {arr}]'
             src.append(f'    {field}: {ty}')
         src.append('')
+
+    def build(self, name, value=None, cyclone=False):
+        """An instance of `name` from a dict of some of its fields (as
+        `ros2 service call` or `ros2 action send_goal` reads its YAML),
+        the other fields at their defaults; with `cyclone`, the request
+        header class, its header left to the caller (zero here)."""
+        value = dict(value or {})
+        unknown = set(value) - {f for f, _, _ in self.defs[name]}
+        if unknown:
+            raise KeyError(f'{name} has no field {sorted(unknown)}')
+        kwargs = {'client_guid': 0, 'sequence': 0} if cyclone else {}
+        for field, base, arr in self.defs[name]:
+            v = value.get(field)
+            if arr == 'seq':
+                kwargs[field] = [self._scalar(base, x) for x in (v or [])]
+            elif arr is not None:
+                kwargs[field] = [self._scalar(base, x) for x in (v or [None] * arr)]
+            else:
+                kwargs[field] = self._scalar(base, v)
+        cls = self.cyclone_service(name) if cyclone else self.get(name)
+        return cls(**kwargs)
+
+    def _scalar(self, base, v):
+        if base not in PRIMITIVES:
+            return self.build(base, v)
+        if base == 'string':
+            return '' if v is None else str(v)
+        if base == 'bool':
+            return bool(v)
+        if base.startswith('float'):
+            return float(v or 0.0)
+        return int(v or 0)
 
     def get(self, name):
         return self.namespace[_py(name)]
