@@ -289,10 +289,11 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         let mut nodes = spawn(&node_commands(&episode), Some(domain), true)?;
         // The physics waits 0.5 s for matching before its first tick.
         let started = Instant::now();
-        let outcome = supervise(&mut nodes, &stop, || watcher.poll());
+        let outcome = supervise(&mut nodes, &stop, || {
+            watcher.poll();
+        });
         let wall = started.elapsed().as_secs_f64() - 0.5;
-        std::thread::sleep(std::time::Duration::from_millis(200));
-        watcher.poll();
+        watcher.drain(std::time::Duration::from_millis(300), std::time::Duration::from_secs(3));
         stop_all(&mut nodes);
         if !outcome? {
             return Ok(());

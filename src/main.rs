@@ -100,14 +100,14 @@ struct ExperimentArgs {
     /// Directory for summary.json, summary.md, episodes.csv, timeseries.csv and figures/.
     #[arg(long, value_name = "DIR", default_value = "results")]
     out: PathBuf,
-    /// Worker threads (0: one per core).
+    /// Worker threads (0: one per core); with --engine dds, episodes run side by side.
     #[arg(long, value_name = "N", default_value_t = 0)]
     jobs: usize,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
     /// inproc: the node logic in this process (fast, bit-for-bit reproducible);
-    /// dds: the real node processes over DDS, in lockstep, one episode at a time.
+    /// dds: the real node processes over DDS, in lockstep, a domain per episode.
     #[arg(long, value_enum, default_value_t = EngineKind::Inproc)]
     engine: EngineKind,
     /// Record every episode as a rosbag2 MCAP bag under DIR (<algorithm>_<episode>); in-process engine only.
@@ -162,14 +162,16 @@ fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         }
         EngineKind::Dds => {
             let sets = [args.config.set.clone(), args.extra_sets()?].concat();
-            dds_engine::run(&config, launch::world_file_arg(&args.config)?, sets, &specs, &|_| bar.inc(1))?
+            let jobs = if args.jobs == 0 { rayon::current_num_threads() } else { args.jobs };
+            dds_engine::run(&config, launch::world_file_arg(&args.config)?, sets, &specs, jobs, &|_| {
+                bar.inc(1)
+            })?
         }
     };
     let wall_s = started.elapsed().as_secs_f64();
     bar.finish_and_clear();
     let summary = summarize(&config, &episodes);
     let threads = match (args.engine, args.jobs) {
-        (EngineKind::Dds, _) => 1,
         (_, 0) => rayon::current_num_threads(),
         (_, j) => j,
     };

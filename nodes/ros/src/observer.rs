@@ -75,17 +75,36 @@ impl EpisodeWatcher {
     }
 
     /// Takes what has arrived; call often, readers' caches are finite.
-    pub fn poll(&mut self) {
+    pub fn poll(&mut self) -> bool {
+        let mut any = false;
         for u in 0..self.telemetry.len() {
             while let Ok(Some((m, _))) = self.telemetry[u].take() {
                 self.seen_telemetry[u].push(m);
+                any = true;
             }
             while let Ok(Some((m, _))) = self.rewards[u].take() {
                 self.seen_rewards[u].push(m);
+                any = true;
             }
             while let Ok(Some((m, _))) = self.states[u].take() {
                 self.seen_collisions[u].push((seconds(&m.header.stamp), m.collisions));
+                any = true;
             }
+        }
+        any
+    }
+
+    /// Polls until nothing new has come for `quiet`, or `limit` has
+    /// passed: the end of an episode's messages, still on their way when
+    /// the physics stops.
+    pub fn drain(&mut self, quiet: std::time::Duration, limit: std::time::Duration) {
+        let start = std::time::Instant::now();
+        let mut last = start;
+        while last.elapsed() < quiet && start.elapsed() < limit {
+            if self.poll() {
+                last = std::time::Instant::now();
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
         }
     }
 

@@ -141,9 +141,13 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut paced_from = (Instant::now(), sim.tick(), ros.f64("real_time_factor"));
     let mut external_target = 0.0;
     let mut last_publish = Instant::now();
+    let over = |sim: &PhysicsSim| duration > 0.0 && sim.time() + dt / 2.0 > duration;
     loop {
         drain_setpoints(&ros, &setpoint_subs, &mut sim);
-        if duration > 0.0 && sim.time() + dt / 2.0 > duration {
+        // Over once the next step would pass the duration; in lockstep only
+        // after the last tick was acknowledged (below), so that the
+        // decisions it brought are made.
+        if !lockstep && over(&sim) {
             ros.log(LogLevel::Info, &format!("episode over at t = {:.2} s", sim.time()));
             return Ok(());
         }
@@ -188,6 +192,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     continue;
                 }
             }
+        }
+        if lockstep && over(&sim) {
+            ros.log(LogLevel::Info, &format!("episode over at t = {:.2} s", sim.time()));
+            return Ok(());
         }
         sim.step();
         publish(&sim).context("publishing the tick")?;
