@@ -336,3 +336,29 @@ fn a_replayed_bag_reaches_a_live_subscriber_with_the_same_messages() {
     assert_eq!(got_t, want_t);
     assert_eq!(got_b, want_b);
 }
+
+#[test]
+fn the_nodes_fly_an_episode_with_the_cyclone_service_mapping() {
+    let domain = domain(1);
+    let mut node = test_node(domain, "cyclone_mapping_observer");
+    let telemetry: Vec<_> = (0..2)
+        .map(|uav| subscribe_all::<LearningTelemetry>(&mut node, &format!("/uav_{uav}/telemetry")))
+        .collect();
+    let args = ["launch", "--duration", "20", "--rtf", "5", "--no-record", "--service-mapping", "cyclone"];
+    let mut launch = start(domain, &args);
+    let mut seen = [Vec::new(), Vec::new()];
+    let status = until("the end of the launch", 60, || {
+        for (u, sub) in telemetry.iter().enumerate() {
+            drain(sub, &mut seen[u]);
+        }
+        launch.0.try_wait().unwrap()
+    });
+    assert!(status.success());
+    std::thread::sleep(Duration::from_millis(300));
+    for (u, sub) in telemetry.iter().enumerate() {
+        drain(sub, &mut seen[u]);
+        // Every decision is a goal the action server accepted through the
+        // cyclone request/reply convention.
+        assert!(seen[u].len() >= 5, "UAV {u}: {} decisions", seen[u].len());
+    }
+}
