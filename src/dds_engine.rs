@@ -29,9 +29,8 @@ pub(crate) fn run(
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<EpisodeResult>>> = Mutex::new(vec![None; specs.len()]);
     let failure: Mutex<Option<anyhow::Error>> = Mutex::new(None);
-    let failed = AtomicBool::new(false);
     let worker = || {
-        while !failed.load(Ordering::SeqCst) {
+        while failure.lock().unwrap().is_none() {
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(spec) = specs.get(i) else { break };
             match run_episode(config, &world_file, &sets, spec, i, base, &stop) {
@@ -40,7 +39,6 @@ pub(crate) fn run(
                     results.lock().unwrap()[i] = Some(result);
                 }
                 Err(e) => {
-                    failed.store(true, Ordering::SeqCst);
                     failure.lock().unwrap().get_or_insert(e);
                 }
             }

@@ -50,8 +50,7 @@ impl Hosts {
         for n in &names {
             let _ = Command::new(ip_program()).args(["netns", "del", n]).stderr(Stdio::null()).status();
         }
-        let hosts = Hosts(Vec::new());
-        let mut hosts = hosts;
+        let mut hosts = Hosts(Vec::new());
         for n in &names {
             ip(&["netns", "add", n]);
             hosts.0.push(n.clone());

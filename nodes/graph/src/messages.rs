@@ -164,20 +164,63 @@ pub fn state_update(
     msg
 }
 
-/// Whether a state message is due: the first, one whose fields changed
-/// (all but the measured position), or `period` after the last one.
-pub fn state_due(last: Option<&(f64, UavStateMsg)>, msg: &UavStateMsg, t: f64, period: f64) -> bool {
-    match last {
-        None => true,
-        Some((lt, last)) => {
-            last.waypoint != msg.waypoint
-                || last.time_rewards != msg.time_rewards
-                || last.direction != msg.direction
-                || last.moving != msg.moving
-                || last.target != msg.target
-                || last.collisions != msg.collisions
-                || t - lt + 1e-9 >= period
+/// The default of the action server's `state_period_s`, simulated s.
+pub const STATE_PERIOD_S: f64 = 0.1;
+
+/// When the action server publishes its latched topics, for the node and
+/// the in-process recorder alike: each UAV's state when its fields change
+/// (all but the measured position) or `state_period` after the last one,
+/// the bubbles when they change and every second, the markers every 0.1 s,
+/// all in simulated time.
+#[derive(Debug, Clone)]
+pub struct PublishSchedule {
+    state_period: f64,
+    last_states: Vec<Option<(f64, UavStateMsg)>>,
+    next_bubbles: f64,
+    next_markers: f64,
+}
+
+impl PublishSchedule {
+    /// Nothing published yet.
+    pub fn new(uavs: usize, state_period: f64) -> Self {
+        Self { state_period, last_states: vec![None; uavs], next_bubbles: 0.0, next_markers: 0.0 }
+    }
+
+    /// `msg`, UAV `uav`'s state at `t`, if it is due (it then counts as
+    /// published).
+    pub fn state(&mut self, uav: usize, msg: UavStateMsg, t: f64) -> Option<&UavStateMsg> {
+        let due = match &self.last_states[uav] {
+            None => true,
+            Some((lt, last)) => {
+                last.waypoint != msg.waypoint
+                    || last.time_rewards != msg.time_rewards
+                    || last.direction != msg.direction
+                    || last.moving != msg.moving
+                    || last.target != msg.target
+                    || last.collisions != msg.collisions
+                    || t - lt + 1e-9 >= self.state_period
+            }
+        };
+        due.then(|| &self.last_states[uav].insert((t, msg)).1)
+    }
+
+    /// Whether the bubbles are due at `t`; `changed`: a pop, a relapse or a
+    /// service changed them since they were last published.
+    pub fn bubbles(&mut self, t: f64, changed: bool) -> bool {
+        let periodic = t + 1e-9 >= self.next_bubbles;
+        if periodic {
+            self.next_bubbles = t + 1.0;
         }
+        changed || periodic
+    }
+
+    /// Whether the markers are due at `t`.
+    pub fn markers(&mut self, t: f64) -> bool {
+        let due = t + 1e-9 >= self.next_markers;
+        if due {
+            self.next_markers = t + 0.1;
+        }
+        due
     }
 }
 

@@ -17,8 +17,8 @@ use perpetua_world::{ActionServer, Grid, LawsOutcome, StateSpace};
 
 use crate::bag::{BagError, BagSummary, BagWriter, Qos, TopicSpec};
 use crate::messages::{
-    bubbles, header, markers, point, reward_message, reward_topic, state_due, state_topic, state_update,
-    telemetry_message, time, uav_topic, EVENT_DEPTH,
+    bubbles, header, markers, point, reward_message, reward_topic, state_topic, state_update,
+    telemetry_message, time, uav_topic, PublishSchedule, EVENT_DEPTH, STATE_PERIOD_S,
 };
 
 const STREAM: Qos = Qos { transient_local: false, depth: 10 };
@@ -49,9 +49,7 @@ pub struct BagRecorder {
     writer: BagWriter,
     space: StateSpace,
     algorithm: Algorithm,
-    last_states: Vec<Option<(f64, UavStateMsg)>>,
-    next_bubbles: f64,
-    next_markers: f64,
+    schedule: PublishSchedule,
     error: Option<BagError>,
 }
 
@@ -72,9 +70,7 @@ impl BagRecorder {
             writer: BagWriter::create(dir, graph_topics(uavs))?,
             space: StateSpace::new(&grid, bubbles).expect("checked by the config loader"),
             algorithm,
-            last_states: vec![None; uavs],
-            next_bubbles: 0.0,
-            next_markers: 0.0,
+            schedule: PublishSchedule::new(uavs, STATE_PERIOD_S),
             error: None,
         })
     }
@@ -114,23 +110,19 @@ impl EpisodeObserver for BagRecorder {
             self.put(3 + 5 * pop.uav + 3, t, &msg);
         }
         let changed = !outcome.pops.is_empty() || !outcome.relapses.is_empty();
-        if changed || t + 1e-9 >= self.next_bubbles {
+        if self.schedule.bubbles(t, changed) {
             let m = bubbles(server.world(), t);
             self.put(2, t, &m);
-            if t + 1e-9 >= self.next_bubbles {
-                self.next_bubbles = t + 1.0;
-            }
         }
-        if t + 1e-9 >= self.next_markers {
+        if self.schedule.markers(t) {
             let m = markers(server.world(), positions, t);
             self.put(1, t, &m);
-            self.next_markers = t + 0.1;
         }
         for u in 0..positions.len() {
             let msg = state_update(server, &self.space, u, t, positions);
-            if state_due(self.last_states[u].as_ref(), &msg, t, 0.1) {
+            if let Some(msg) = self.schedule.state(u, msg, t) {
+                let msg = msg.clone();
                 self.put(3 + 5 * u + 2, t, &msg);
-                self.last_states[u] = Some((t, msg));
             }
         }
     }

@@ -16,7 +16,7 @@ use perpetua_msgs::perpetua_msgs::msg::{Bubbles, RewardCollected, UavState as Ua
 use perpetua_msgs::perpetua_msgs::srv::{
     AddModel, AddModel_Request, AddModel_Response, DeleteModel, DeleteModel_Request, DeleteModel_Response,
 };
-use perpetua_msgs::ros2::{action_type_name, message_type_name, service_type_name};
+use perpetua_msgs::ros2::{action_type_name, service_type_name};
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_msgs::visualization_msgs::msg::MarkerArray;
 use perpetua_world::{ActionServer, Move as GridMove, MoveEnd, MoveGoal, MoveResult, StateSpace};
@@ -44,7 +44,7 @@ pub fn params() -> Vec<ParamSpec> {
         ),
         ParamSpec::new(
             "state_period_s",
-            P::Double(0.1),
+            P::Double(perpetua_graph::messages::STATE_PERIOD_S),
             "publish each UAV's state at least this often, simulated s",
         ),
         ParamSpec::new(
@@ -105,8 +105,6 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let space = StateSpace::new(&grid, config.world.bubbles.len()).expect("checked by the config loader");
     let mut core = ActionServer::new(&config.world, config.move_params(), n);
 
-    let node = &mut ros.node;
-    let names = &ros.names;
     let mut pose_subs = Vec::new();
     let mut setpoint_pubs = Vec::new();
     let mut state_pubs = Vec::new();
@@ -114,30 +112,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut move_servers: Vec<MoveServer> = Vec::new();
     let service_qos = stream_qos(10);
     for uav in 0..n {
-        let t = node.create_topic(
-            &names.name(&uav_topic(uav, "pose"))?,
-            message_type_name::<PoseStamped>(),
-            &stream_qos(10),
-        )?;
-        pose_subs.push(node.create_subscription::<PoseStamped>(&t, None)?);
-        let t = node.create_topic(
-            &names.name(&uav_topic(uav, "setpoint"))?,
-            message_type_name::<PointStamped>(),
-            &latched_qos(1),
-        )?;
-        setpoint_pubs.push(node.create_publisher::<PointStamped>(&t, None)?);
-        let t = node.create_topic(
-            &names.name(&state_topic(uav))?,
-            message_type_name::<UavStateMsg>(),
-            &latched_qos(1),
-        )?;
-        state_pubs.push(node.create_publisher::<UavStateMsg>(&t, None)?);
-        let t = node.create_topic(
-            &names.name(&reward_topic(uav))?,
-            message_type_name::<RewardCollected>(),
-            &latched_qos(EVENT_DEPTH),
-        )?;
-        reward_pubs.push(node.create_publisher::<RewardCollected>(&t, None)?);
+        pose_subs.push(ros.subscription::<PoseStamped>(&uav_topic(uav, "pose"), &stream_qos(10))?);
+        setpoint_pubs.push(ros.publisher::<PointStamped>(&uav_topic(uav, "setpoint"), &latched_qos(1))?);
+        state_pubs.push(ros.publisher::<UavStateMsg>(&state_topic(uav), &latched_qos(1))?);
+        reward_pubs.push(ros.publisher::<RewardCollected>(&reward_topic(uav), &latched_qos(EVENT_DEPTH))?);
         let qos = ActionServerQosPolicies {
             goal_service: service_qos.clone(),
             result_service: service_qos.clone(),
@@ -145,30 +123,29 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             feedback_publisher: stream_qos(1),
             status_publisher: latched_qos(1),
         };
-        move_servers.push(node.create_action_server::<Move_Goal, Move_Result, Move_Feedback>(
+        let name = ros.names.name(&uav_topic(uav, "move"))?;
+        move_servers.push(ros.node.create_action_server::<Move_Goal, Move_Result, Move_Feedback>(
             mapping,
-            &names.name(&uav_topic(uav, "move"))?,
+            &name,
             &action_type_name::<Move>(),
             qos,
         )?);
     }
-    let t = node.create_topic(&names.name("tick_ack")?, message_type_name::<Clock>(), &stream_qos(10))?;
-    let ack_pub = node.create_publisher::<Clock>(&t, None)?;
-    let t = node.create_topic(&names.name("bubbles")?, message_type_name::<Bubbles>(), &latched_qos(1))?;
-    let bubbles_pub = node.create_publisher::<Bubbles>(&t, None)?;
-    let t =
-        node.create_topic(&names.name("markers")?, message_type_name::<MarkerArray>(), &latched_qos(1))?;
-    let markers_pub = node.create_publisher::<MarkerArray>(&t, None)?;
-    let add_server = node.create_server::<AddModel_Request, AddModel_Response>(
+    let ack_pub = ros.publisher::<Clock>("tick_ack", &stream_qos(10))?;
+    let bubbles_pub = ros.publisher::<Bubbles>("bubbles", &latched_qos(1))?;
+    let markers_pub = ros.publisher::<MarkerArray>("markers", &latched_qos(1))?;
+    let name = ros.names.name("add_model")?;
+    let add_server = ros.node.create_server::<AddModel_Request, AddModel_Response>(
         mapping,
-        &names.name("add_model")?,
+        &name,
         &service_type_name::<AddModel>(),
         service_qos.clone(),
         service_qos.clone(),
     )?;
-    let delete_server = node.create_server::<DeleteModel_Request, DeleteModel_Response>(
+    let name = ros.names.name("delete_model")?;
+    let delete_server = ros.node.create_server::<DeleteModel_Request, DeleteModel_Response>(
         mapping,
-        &names.name("delete_model")?,
+        &name,
         &service_type_name::<DeleteModel>(),
         service_qos.clone(),
         service_qos,
@@ -187,9 +164,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut now = -1.0f64;
     let mut goals: Vec<Option<Goal>> = (0..n).map(|_| None).collect();
     let mut finished: Vec<VecDeque<Goal>> = (0..n).map(|_| VecDeque::new()).collect();
-    let mut last_state: Vec<Option<(f64, UavStateMsg)>> = vec![None; n];
-    let (mut next_bubbles, mut next_markers, mut bubbles_dirty) = (0.0, 0.0, true);
-    let state_period = ros.f64("state_period_s");
+    let mut schedule = perpetua_graph::messages::PublishSchedule::new(n, ros.f64("state_period_s"));
+    let mut bubbles_dirty = true;
     let lockstep = matches!(ros.param("lockstep"), P::Boolean(true));
     let goal_timeout = Duration::from_secs_f64(ros.f64("lockstep_goal_timeout_s").max(0.0));
     let mut pending_ack: Option<(f64, Instant)> = None;
@@ -452,23 +428,18 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         // State, bubbles and markers: only when a tick, a goal or a service
         // changed something (time only moves with the ticks).
         if now >= 0.0 && (tick.is_some() || !idle) {
-            for uav in 0..n {
+            for (uav, publisher) in state_pubs.iter().enumerate() {
                 let msg = perpetua_graph::messages::state_update(&core, &space, uav, now, &positions);
-                if perpetua_graph::messages::state_due(last_state[uav].as_ref(), &msg, now, state_period) {
-                    let _ = state_pubs[uav].publish(msg.clone());
-                    last_state[uav] = Some((now, msg));
+                if let Some(msg) = schedule.state(uav, msg, now) {
+                    let _ = publisher.publish(msg.clone());
                 }
             }
-            if bubbles_dirty || now + 1e-9 >= next_bubbles {
+            if schedule.bubbles(now, bubbles_dirty) {
                 let _ = bubbles_pub.publish(perpetua_graph::messages::bubbles(core.world(), now));
                 bubbles_dirty = false;
-                if now + 1e-9 >= next_bubbles {
-                    next_bubbles = now + 1.0;
-                }
             }
-            if now + 1e-9 >= next_markers {
+            if schedule.markers(now) {
                 let _ = markers_pub.publish(perpetua_graph::messages::markers(core.world(), &positions, now));
-                next_markers = now + 0.1;
             }
         }
         if idle && tick.is_none() {

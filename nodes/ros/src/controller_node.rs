@@ -10,7 +10,7 @@ use anyhow::{anyhow, bail};
 use perpetua_agent::{Algorithm, Controller, Decision};
 use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_Result};
 use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, UavState as UavStateMsg};
-use perpetua_msgs::ros2::{action_type_name, message_type_name};
+use perpetua_msgs::ros2::action_type_name;
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_world::{OtherUav, StateSpace, UavState};
 use ros2_client::action::{ActionClientQosPolicies, GoalId};
@@ -78,29 +78,18 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let space = StateSpace::new(&grid, bubbles).expect("checked by the config loader");
     let mut controller = Controller::new(uav, algorithm, config.agent, &config.world, ros.i64("seed") as u64);
 
-    let node = &mut ros.node;
-    let names = &ros.names;
     let mut state_subs = Vec::new();
     for j in 0..n {
-        let t = node.create_topic(
-            &names.name(&state_topic(j))?,
-            message_type_name::<UavStateMsg>(),
-            &latched_qos(1),
-        )?;
-        state_subs.push(node.create_subscription::<UavStateMsg>(&t, None)?);
+        state_subs.push(ros.subscription::<UavStateMsg>(&state_topic(j), &latched_qos(1))?);
     }
-    let t = node.create_topic(&names.name("clock")?, message_type_name::<Clock>(), &stream_qos(10))?;
-    let clock_sub = node.create_subscription::<Clock>(&t, None)?;
-    let t = node.create_topic(
-        &names.name(&uav_topic(uav, "telemetry"))?,
-        message_type_name::<LearningTelemetry>(),
-        &latched_qos(EVENT_DEPTH),
-    )?;
-    let telemetry_pub = node.create_publisher::<LearningTelemetry>(&t, None)?;
+    let clock_sub = ros.subscription::<Clock>("clock", &stream_qos(10))?;
+    let telemetry_pub =
+        ros.publisher::<LearningTelemetry>(&uav_topic(uav, "telemetry"), &latched_qos(EVENT_DEPTH))?;
     let service_qos = stream_qos(10);
-    let client: MoveClient = node.create_action_client(
+    let name = ros.names.name(&uav_topic(uav, "move"))?;
+    let client: MoveClient = ros.node.create_action_client(
         mapping,
-        &names.name(&uav_topic(uav, "move"))?,
+        &name,
         &action_type_name::<Move>(),
         ActionClientQosPolicies {
             goal_service: service_qos.clone(),

@@ -8,7 +8,6 @@ use anyhow::{bail, Context as _};
 use nalgebra::Point3;
 use perpetua_engine::seeds::splitmix64;
 use perpetua_msgs::geometry_msgs::msg::{PointStamped, Pose, PoseStamped, Quaternion};
-use perpetua_msgs::ros2::message_type_name;
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_physics::PhysicsSim;
 use ros2_client::log::LogLevel;
@@ -94,24 +93,15 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut sim = PhysicsSim::new(config.physics, &starts, &seeds);
     let dt = config.physics.dt;
 
-    let clock_name = ros.names.name("clock")?;
-    let clock_topic = ros.node.create_topic(&clock_name, message_type_name::<Clock>(), &stream_qos(10))?;
-    let clock_pub =
-        if external { None } else { Some(ros.node.create_publisher::<Clock>(&clock_topic, None)?) };
-    let clock_sub =
-        if external { Some(ros.node.create_subscription::<Clock>(&clock_topic, None)?) } else { None };
-    let ack_topic =
-        ros.node.create_topic(&ros.names.name("tick_ack")?, message_type_name::<Clock>(), &stream_qos(10))?;
-    let ack_sub = ros.node.create_subscription::<Clock>(&ack_topic, None)?;
+    // The node publishes /clock, or follows one published elsewhere.
+    let clock_pub = if external { None } else { Some(ros.publisher::<Clock>("clock", &stream_qos(10))?) };
+    let clock_sub = if external { Some(ros.subscription::<Clock>("clock", &stream_qos(10))?) } else { None };
+    let ack_sub = ros.subscription::<Clock>("tick_ack", &stream_qos(10))?;
     let mut pose_pubs = Vec::new();
     let mut setpoint_subs = Vec::new();
     for uav in 0..n {
-        let pose = ros.names.name(&uav_topic(uav, "pose"))?;
-        let topic = ros.node.create_topic(&pose, message_type_name::<PoseStamped>(), &stream_qos(10))?;
-        pose_pubs.push(ros.node.create_publisher::<PoseStamped>(&topic, None)?);
-        let sp = ros.names.name(&uav_topic(uav, "setpoint"))?;
-        let topic = ros.node.create_topic(&sp, message_type_name::<PointStamped>(), &latched_qos(1))?;
-        setpoint_subs.push(ros.node.create_subscription::<PointStamped>(&topic, None)?);
+        pose_pubs.push(ros.publisher::<PoseStamped>(&uav_topic(uav, "pose"), &stream_qos(10))?);
+        setpoint_subs.push(ros.subscription::<PointStamped>(&uav_topic(uav, "setpoint"), &latched_qos(1))?);
     }
     ros.log(
         LogLevel::Info,

@@ -10,6 +10,7 @@ use std::net::Ipv4Addr;
 use std::sync::Arc;
 
 use anyhow::{anyhow, bail, Context as _};
+use perpetua_msgs::ros2::message_type_name;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::log::LogLevel;
 use ros2_client::{Context, Name, Node, NodeName, NodeOptions, ParameterValue};
@@ -300,6 +301,27 @@ impl RosNode {
             ParameterValue::IntegerArray(s) => s,
             other => panic!("{name} is {other:?}"),
         }
+    }
+
+    /// A publisher of `M` on `name` (resolved in the node's namespace,
+    /// remaps applied); the topic's `qos` is the writer's.
+    pub fn publisher<M: perpetua_msgs::RosMessage + serde::Serialize>(
+        &mut self,
+        name: &str,
+        qos: &ros2_client::QosProfile,
+    ) -> anyhow::Result<ros2_client::Publisher<M>> {
+        let topic = self.node.create_topic(&self.names.name(name)?, message_type_name::<M>(), qos)?;
+        Ok(self.node.create_publisher::<M>(&topic, None)?)
+    }
+
+    /// A subscription to `M` on `name`, as `publisher` names it.
+    pub fn subscription<M: perpetua_msgs::RosMessage + 'static>(
+        &mut self,
+        name: &str,
+        qos: &ros2_client::QosProfile,
+    ) -> anyhow::Result<ros2_client::Subscription<M>> {
+        let topic = self.node.create_topic(&self.names.name(name)?, message_type_name::<M>(), qos)?;
+        Ok(self.node.create_subscription::<M>(&topic, None)?)
     }
 
     /// Takes every sample waiting on `sub` and hands it to `accept`, which
