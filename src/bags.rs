@@ -194,20 +194,15 @@ pub(crate) fn run_with_bags(
         }
     }
     let errors = Mutex::new(Vec::new());
-    let make = |i: usize, spec: &EpisodeSpec| {
-        let grid = config.world.grid.clone();
-        match BagRecorder::create(
-            &names[i],
-            grid,
-            config.world.bubbles.len(),
-            spec.starts.len(),
-            spec.algorithm,
-        ) {
-            Ok(r) => Some(r),
-            Err(e) => {
-                errors.lock().expect("not poisoned").push(e.to_string());
-                None
-            }
+    let make = |i: usize, spec: &EpisodeSpec| match BagRecorder::create(
+        &names[i],
+        spec.starts.len(),
+        spec.algorithm,
+    ) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            errors.lock().expect("not poisoned").push(e.to_string());
+            None
         }
     };
     let finish = |r: Option<BagRecorder>| {

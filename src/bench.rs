@@ -220,9 +220,8 @@ fn bags(config: &Config, repeats: usize) -> anyhow::Result<()> {
     let mut bytes = 0u64;
     let recorded = time_it(repeats, || {
         let _ = std::fs::remove_dir_all(&dir);
-        let grid = config.world.grid.clone();
         let mut rec = Some(
-            BagRecorder::create(&dir, grid, config.world.bubbles.len(), spec.starts.len(), spec.algorithm)
+            BagRecorder::create(&dir, spec.starts.len(), spec.algorithm)
                 .expect("a bag in the temporary directory"),
         );
         Engine::new(config, spec.clone()).run(&mut rec);
@@ -298,7 +297,7 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         if !outcome? {
             return Ok(());
         }
-        let r = watcher.result(spec.clone(), sim_s, 1.0);
+        let r = watcher.result(&c, spec.clone());
         let decisions: u64 = r.last().uavs.iter().map(|u| u.decisions).sum();
         let label = match pacing {
             Pacing::RealTime(0.0) => "as fast as possible".to_owned(),

@@ -88,5 +88,5 @@ fn run_episode(
     if !outcome.map_err(|e| anyhow!("episode {} ({}): {e}", i, spec.algorithm))? {
         return Err(anyhow!("stopped by Ctrl-C"));
     }
-    Ok(watcher.result(spec.clone(), config.duration_s, config.experiment.sample_period_s))
+    Ok(watcher.result(config, spec.clone()))
 }

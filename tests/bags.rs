@@ -102,7 +102,8 @@ fn independent_readers_decode_every_message_of_a_recorded_bag() {
     assert!(info.contains("Duration:          12.000000000s"), "{info}");
     assert!(info.contains(&format!("Messages:          {n}")), "{info}");
     assert!(
-        info.contains("Topic: /clock") && info.contains("Type: rosgraph_msgs/msg/Clock | Count: 600"),
+        // Ticks 0 to 600, as the physics node publishes them.
+        info.contains("Topic: /clock") && info.contains("Type: rosgraph_msgs/msg/Clock | Count: 601"),
         "{info}"
     );
     assert!(info.contains("UAV 0 (q_htn): pops"), "{info}");

@@ -127,12 +127,14 @@ fn a_cyclone_client_sends_a_move_goal_through_the_action_services_and_topics() {
     assert_eq!(result["success"], true, "{got}");
     assert_eq!(result["waypoint"], serde_json::json!([-2.0, 0.0, 3.0]), "{got}");
     assert!(result["message"].as_str().unwrap().starts_with("reached way-point (-2, 0, 3) in "), "{got}");
+    // Feedback for the goals accepted (2, and 3 until it is canceled),
+    // never for the rejected one; goal 2's within its one metre.
     let feedback = got["feedback"].as_array().unwrap();
-    assert!(!feedback.is_empty(), "no feedback: {got}");
+    assert!(feedback.iter().any(|f| f["goal"] == 2), "no feedback for goal 2: {got}");
     for f in feedback {
-        assert_eq!(f["goal"], 2, "feedback for the accepted goal only: {got}");
+        assert!(f["goal"] == 2 || f["goal"] == 3, "feedback for the accepted goals only: {got}");
         let d = f["distance_left"].as_f64().unwrap();
-        assert!((0.0..1.2).contains(&d), "{f}");
+        assert!(f["goal"] != 2 || (0.0..1.2).contains(&d), "{f}");
     }
     // The status topic (transient-local) showed the goal executing and then
     // succeeded (STATUS_EXECUTING = 2).

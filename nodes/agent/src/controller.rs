@@ -173,6 +173,18 @@ pub struct Telemetry {
     pub sources: SourceCounts,
 }
 
+/// A decision awaiting its move's result: the state and move to learn
+/// about, and what the decision changed, so that a goal that never ran
+/// leaves no trace (the same draws are made again when it is retried).
+#[derive(Debug, Clone)]
+struct Pending {
+    state: u64,
+    mv: Move,
+    rng_before: ChaCha8Rng,
+    telemetry_before: Telemetry,
+    new_state: bool,
+}
+
 /// A UAV's agent: its algorithm, state dictionary and random stream.
 #[derive(Debug, Clone)]
 pub struct Controller {
@@ -183,8 +195,8 @@ pub struct Controller {
     bubble_cells: Vec<Cell>,
     dictionary: StateDictionary,
     rng: ChaCha8Rng,
-    /// The decision awaiting its move's result: (state index, move).
-    pending: Option<(u64, Move)>,
+    /// The decision awaiting its move's result, and how to undo it.
+    pending: Option<Pending>,
     telemetry: Telemetry,
     discount_power: f64,
 }
@@ -267,6 +279,9 @@ impl Controller {
     /// is what the planner knows of the other UAVs.
     pub fn decide(&mut self, t: f64, state: &UavState, others: &[OtherUav]) -> Decision {
         let p = self.params;
+        let rng_before = self.rng.clone();
+        let telemetry_before = self.telemetry;
+        let new_state = !self.dictionary.contains(self.dictionary.index(state));
         let (s, values) = self.dictionary.visit(state);
         let values = *values;
         let r: f64 = self.rng.random();
@@ -304,21 +319,29 @@ impl Controller {
         tel.last = Some(decision);
         tel.decisions += 1;
         tel.states_visited = self.dictionary.len();
-        self.pending = Some((s, mv));
+        self.pending = Some(Pending { state: s, mv, rng_before, telemetry_before, new_state });
         decision
     }
 
-    /// Drops the pending decision without learning from it: its move was
-    /// never executed (the goal was refused or lost).
+    /// Undoes the pending decision: its move was never executed (the goal
+    /// was refused or lost). The random stream, the counters and the state
+    /// dictionary are as before it, so the next decision draws what this
+    /// one drew.
     pub fn abandon(&mut self) {
-        self.pending = None;
+        if let Some(p) = self.pending.take() {
+            self.rng = p.rng_before;
+            self.telemetry = p.telemetry_before;
+            if p.new_state {
+                self.dictionary.forget(p.state);
+            }
+        }
     }
 
     /// Learns from the result of the pending decision's move: the Q update
     /// and the cumulative reward. Returns the new Q(s, a), or `None` when no
     /// decision was pending (a result this controller did not ask for).
     pub fn learn(&mut self, reward: u32, reached: &UavState) -> Option<f64> {
-        let (s, a) = self.pending.take()?;
+        let Pending { state: s, mv: a, .. } = self.pending.take()?;
         let p = self.params;
         let q = self.dictionary.update(s, a, f64::from(reward), reached, p.alpha, p.gamma);
         let tel = &mut self.telemetry;

@@ -8,8 +8,10 @@
 
 pub mod controller;
 pub mod planner_domain;
+pub mod protocol;
 pub mod state_dictionary;
 
 pub use controller::{ActionSource, AgentParams, Algorithm, Controller, Decision, SourceCounts, Telemetry};
 pub use planner_domain::{PlanningFacts, PlanningState};
+pub use protocol::{ControllerOptions, ControllerOutput, ControllerProtocol};
 pub use state_dictionary::{ActionValues, StateDictionary};

@@ -112,6 +112,16 @@ impl StateDictionary {
         self.space.index(s)
     }
 
+    /// Whether the state of dense index `index` has been visited.
+    pub fn contains(&self, index: u64) -> bool {
+        self.entries.contains_key(&index)
+    }
+
+    /// Removes a state's entry: the undo of the visit that made it.
+    pub fn forget(&mut self, index: u64) {
+        self.entries.remove(&index);
+    }
+
     /// The entry of `s`, made with q = 0 for its pruned actions if new.
     pub fn visit(&mut self, s: &UavState) -> (u64, &mut ActionValues) {
         let index = self.space.index(s);

@@ -1,15 +1,22 @@
-//! The in-process engine: the physics, action-server and controller logic
-//! of the ROS 2 nodes, wired together directly and stepped in the order of
-//! SPEC section 1, on a virtual clock. Deterministic: the same seed gives
-//! the same episode, bit for bit.
+//! The in-process engine: the protocols of the ROS 2 nodes (physics,
+//! action server, one controller per UAV) wired together by an in-memory
+//! bus and driven on a virtual clock, in lockstep. The tick order of SPEC
+//! section 1 is the protocols' own (the action server's lockstep scan and
+//! the controllers' first-turn rule), the same the node programs follow
+//! over DDS. Deterministic: the same seed gives the same episode, bit for
+//! bit.
 
 use nalgebra::Point3;
-use perpetua_agent::{Algorithm, Controller, Decision, SourceCounts, Telemetry};
-use perpetua_physics::PhysicsSim;
-use perpetua_world::{ActionServer, Cell, LawsOutcome, MoveGoal, MoveResult};
+use perpetua_agent::{Algorithm, Controller, ControllerOptions, ControllerOutput, ControllerProtocol};
+use perpetua_physics::{Pacing, PhysicsOutput, PhysicsProtocol, PhysicsSim};
+use perpetua_world::{
+    ActionServerProtocol, Cell, GoalStatus, MoveGoal, ServerOptions, ServerOutput, StateSpace,
+};
 use serde::Serialize;
 
 use crate::config::Config;
+use crate::metrics::{DecisionRecord, EpisodeMetrics};
+pub use crate::metrics::{EpisodeResult, Sample, UavSample};
 use crate::seeds::{stream_seed, Component};
 
 /// Which episode to run.
@@ -21,127 +28,33 @@ pub struct EpisodeSpec {
     pub starts: Vec<Cell>,
 }
 
-/// One UAV's metrics at a sample time (SPEC section 4).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct UavSample {
-    /// R = sum_k d^k r_k over finished moves.
-    pub cumulative_reward: f64,
-    /// Bubbles credited (undiscounted), finished moves or not.
-    pub pops: u32,
-    /// Entries in the state dictionary.
-    pub states_visited: usize,
-    /// The exploration factor in force.
-    pub eps: f64,
-    /// Decisions made.
-    pub decisions: u64,
-    /// Where the actions came from.
-    pub sources: SourceCounts,
-}
-
-/// The metrics of every UAV at one simulated time.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Sample {
-    /// Simulated time, s.
-    pub t: f64,
-    /// Collision events so far.
-    pub collisions: u64,
-    /// By UAV id.
-    pub uavs: Vec<UavSample>,
-}
-
-/// A finished episode.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EpisodeResult {
-    /// What ran.
-    pub spec: EpisodeSpec,
-    /// Samples every `sample_period_s` from t = 0, and at the end.
-    pub samples: Vec<Sample>,
-    /// Pops made from a way-point other than the bubble's.
-    pub off_target_pops: u64,
-    /// Moves that timed out.
-    pub failed_moves: u64,
-}
-
-impl EpisodeResult {
-    /// The last sample: the episode's final metrics.
-    pub fn last(&self) -> &Sample {
-        self.samples.last().expect("an episode has at least the t = 0 sample")
-    }
-
-    /// Sum over UAVs of the final cumulative reward.
-    pub fn cumulative_reward_sum(&self) -> f64 {
-        self.last().uavs.iter().map(|u| u.cumulative_reward).sum()
-    }
-
-    /// Sum over UAVs of the final pops.
-    pub fn pops_sum(&self) -> u32 {
-        self.last().uavs.iter().map(|u| u.pops).sum()
-    }
-
-    /// Mean over UAVs of the final states visited.
-    pub fn states_visited_mean(&self) -> f64 {
-        let u = &self.last().uavs;
-        u.iter().map(|u| u.states_visited as f64).sum::<f64>() / u.len() as f64
-    }
-}
-
-/// What the engine did in a tick, for recorders (bags) and tests.
+/// What the graph publishes, as the engine's bus carries it: for recorders
+/// (bags) and tests. The contents of an output are read from the protocol
+/// that made it, as the node programs read them.
 pub trait EpisodeObserver {
-    /// After the physics integrated tick `tick` (time `t`).
-    fn on_physics(&mut self, _t: f64, _positions: &[Point3<f64>]) {}
-    /// After the laws ran at `t` on the UAVs at `positions`.
-    fn on_laws(
-        &mut self,
-        _t: f64,
-        _positions: &[Point3<f64>],
-        _outcome: &LawsOutcome,
-        _server: &ActionServer,
-    ) {
-    }
-    /// A move ended.
-    fn on_move_result(&mut self, _t: f64, _result: &MoveResult) {}
-    /// A controller decided in the state of dense index `state_index`, and
-    /// its move started towards `setpoint`.
-    fn on_decision(
-        &mut self,
-        _t: f64,
-        _uav: usize,
-        _decision: &Decision,
-        _telemetry: &Telemetry,
-        _state_index: u64,
-        _setpoint: Point3<f64>,
-    ) {
-    }
+    /// The physics published a tick: the poses at `positions` and `/clock`.
+    fn on_tick(&mut self, _t: f64, _positions: &[Point3<f64>]) {}
+    /// The action server's output.
+    fn on_server_output(&mut self, _output: &ServerOutput, _server: &ActionServerProtocol) {}
+    /// A controller's output.
+    fn on_controller_output(&mut self, _output: &ControllerOutput, _controller: &ControllerProtocol) {}
 }
 
 /// An observer that may be absent (its creation failed, or none was asked for).
 impl<O: EpisodeObserver> EpisodeObserver for Option<O> {
-    fn on_physics(&mut self, t: f64, positions: &[Point3<f64>]) {
+    fn on_tick(&mut self, t: f64, positions: &[Point3<f64>]) {
         if let Some(o) = self {
-            o.on_physics(t, positions);
+            o.on_tick(t, positions);
         }
     }
-    fn on_laws(&mut self, t: f64, positions: &[Point3<f64>], outcome: &LawsOutcome, server: &ActionServer) {
+    fn on_server_output(&mut self, output: &ServerOutput, server: &ActionServerProtocol) {
         if let Some(o) = self {
-            o.on_laws(t, positions, outcome, server);
+            o.on_server_output(output, server);
         }
     }
-    fn on_move_result(&mut self, t: f64, result: &MoveResult) {
+    fn on_controller_output(&mut self, output: &ControllerOutput, controller: &ControllerProtocol) {
         if let Some(o) = self {
-            o.on_move_result(t, result);
-        }
-    }
-    fn on_decision(
-        &mut self,
-        t: f64,
-        uav: usize,
-        decision: &Decision,
-        telemetry: &Telemetry,
-        state_index: u64,
-        setpoint: Point3<f64>,
-    ) {
-        if let Some(o) = self {
-            o.on_decision(t, uav, decision, telemetry, state_index, setpoint);
+            o.on_controller_output(output, controller);
         }
     }
 }
@@ -150,18 +63,16 @@ impl<O: EpisodeObserver> EpisodeObserver for Option<O> {
 pub struct NoObserver;
 impl EpisodeObserver for NoObserver {}
 
-/// The node logic of one episode, wired together.
+/// The protocols of one episode and the bus between them.
 pub struct Engine {
-    config: Config,
     spec: EpisodeSpec,
-    physics: PhysicsSim,
-    server: ActionServer,
-    controllers: Vec<Controller>,
-    ticks_total: u64,
+    physics: PhysicsProtocol,
+    server: ActionServerProtocol,
+    controllers: Vec<ControllerProtocol>,
+    metrics: EpisodeMetrics,
     started: bool,
-    samples: Vec<Sample>,
-    next_sample: f64,
     failed_moves: u64,
+    goals_sent: u64,
 }
 
 impl Engine {
@@ -172,21 +83,34 @@ impl Engine {
         let starts: Vec<Point3<f64>> = spec.starts.iter().map(|&c| grid.position(c)).collect();
         let seed = |c| stream_seed(config.seed, spec.algorithm, grid, &spec.starts, c);
         let noise: Vec<u64> = (0..n).map(|u| seed(Component::Physics(u))).collect();
+        let space = StateSpace::new(grid, config.world.bubbles.len()).expect("checked by the config loader");
+        let options = ControllerOptions { lockstep: true, ..ControllerOptions::default() };
         let controllers = (0..n)
             .map(|u| {
-                Controller::new(u, spec.algorithm, config.agent, &config.world, seed(Component::Agent(u)))
+                let c = Controller::new(
+                    u,
+                    spec.algorithm,
+                    config.agent,
+                    &config.world,
+                    seed(Component::Agent(u)),
+                );
+                ControllerProtocol::new(c, space.clone(), n, options)
             })
             .collect();
+        let sim = PhysicsSim::new(config.physics, &starts, &noise);
         Self {
-            physics: PhysicsSim::new(config.physics, &starts, &noise),
-            server: ActionServer::new(&config.world, config.move_params(), n),
+            physics: PhysicsProtocol::new(sim, Pacing::Lockstep, config.duration_s),
+            server: ActionServerProtocol::new(
+                &config.world,
+                config.move_params(),
+                n,
+                ServerOptions { lockstep: true, ..ServerOptions::default() },
+            ),
             controllers,
-            ticks_total: (config.duration_s / config.physics.dt).round() as u64,
+            metrics: EpisodeMetrics::new(config, spec.algorithm, n),
             started: false,
-            samples: Vec::new(),
-            next_sample: 0.0,
             failed_moves: 0,
-            config: config.clone(),
+            goals_sent: 0,
             spec,
         }
     }
@@ -198,105 +122,127 @@ impl Engine {
 
     /// Whether the episode has run its duration.
     pub fn finished(&self) -> bool {
-        self.physics.tick() >= self.ticks_total
+        self.physics.is_finished()
     }
 
     /// The physics.
-    pub fn physics(&self) -> &PhysicsSim {
+    pub fn physics(&self) -> &PhysicsProtocol {
         &self.physics
     }
 
     /// The action server.
-    pub fn server(&self) -> &ActionServer {
+    pub fn server(&self) -> &ActionServerProtocol {
         &self.server
     }
 
-    /// The controllers, by UAV id.
-    pub fn controllers(&self) -> &[Controller] {
-        &self.controllers
-    }
-
-    /// Advances one tick: at the first call the laws run once at t = 0 and
-    /// every UAV decides; after it, physics, laws, then each UAV whose move
-    /// ended learns and decides again, in id order.
-    pub fn step(&mut self, observer: &mut dyn EpisodeObserver) {
-        if !self.started {
-            self.started = true;
-            let outcome = self.server.apply_laws(0.0, self.physics.positions());
-            observer.on_laws(0.0, self.physics.positions(), &outcome, &self.server);
-            for uav in 0..self.controllers.len() {
-                self.decide(uav, observer);
-            }
-        } else {
-            self.physics.step();
-            let t = self.physics.time();
-            observer.on_physics(t, self.physics.positions());
-            let outcome = self.server.apply_laws(t, self.physics.positions());
-            observer.on_laws(t, self.physics.positions(), &outcome, &self.server);
-            for uav in 0..self.controllers.len() {
-                if let Some(result) = self.server.finish_move(uav, t, self.physics.positions()) {
-                    self.failed_moves += u64::from(!result.success());
-                    observer.on_move_result(t, &result);
-                    self.controllers[uav].learn(result.reward, &result.state);
-                    self.decide(uav, observer);
-                }
-            }
-        }
-        self.sample_if_due();
-    }
-
-    fn decide(&mut self, uav: usize, observer: &mut dyn EpisodeObserver) {
-        let t = self.physics.time();
-        let positions = self.physics.positions();
-        let state = self.server.state_of(uav, t, positions);
-        let others = self.server.others(uav, positions);
-        let decision = self.controllers[uav].decide(t, &state, &others);
-        let setpoint = self
-            .server
-            .start_move(uav, MoveGoal::Step(decision.mv), t, positions)
-            .expect("a move of the pruned list from an idle UAV is always accepted");
-        self.physics.set_setpoint(uav, setpoint);
-        let controller = &self.controllers[uav];
-        let index = controller.dictionary().index(&state);
-        observer.on_decision(t, uav, &decision, controller.telemetry(), index, setpoint);
-    }
-
-    fn sample_if_due(&mut self) {
-        let t = self.physics.time();
-        let last_tick = self.finished();
-        if t + 1e-9 >= self.next_sample || last_tick {
-            if self.samples.last().is_none_or(|s| s.t < t) {
-                self.samples.push(self.sample());
-            }
-            while self.next_sample <= t + 1e-9 {
-                self.next_sample += self.config.experiment.sample_period_s;
-            }
-        }
+    /// The controller of `uav`.
+    pub fn controller(&self, uav: usize) -> &Controller {
+        self.controllers[uav].controller()
     }
 
     /// The metrics now.
     pub fn sample(&self) -> Sample {
-        let t = self.physics.time();
-        let uavs = self
-            .controllers
-            .iter()
-            .zip(self.server.pops())
-            .map(|(c, &pops)| {
-                let tel = c.telemetry();
-                UavSample {
-                    cumulative_reward: tel.cumulative_reward,
-                    pops,
-                    states_visited: tel.states_visited,
-                    eps: match c.algorithm() {
-                        Algorithm::Q => self.config.agent.decaying_eps(t),
-                        _ => tel.eps,
-                    },
-                    decisions: tel.decisions,
-                    sources: tel.sources,
+        self.metrics.sample(self.time())
+    }
+
+    /// Runs one tick: the physics' tick goes to the action server, which
+    /// applies the laws and ends the moves due; each controller whose move
+    /// ended learns and sends its next goal; the tick is acknowledged and
+    /// the physics integrates the next one. At the first call the tick is
+    /// t = 0: the laws run once before the first decisions.
+    pub fn step(&mut self, observer: &mut dyn EpisodeObserver) {
+        if !self.started {
+            self.started = true;
+            self.physics.start(0.0);
+        }
+        while let Some(out) = self.physics.poll_output() {
+            if let PhysicsOutput::Tick { t, .. } = out {
+                observer.on_tick(t, self.physics.positions());
+                for c in &mut self.controllers {
+                    if c.poll_timeout().is_some_and(|at| at <= t + 1e-9) {
+                        c.handle_timeout(t);
+                    }
                 }
-            })
-            .collect();
-        Sample { t, collisions: self.server.world().collisions(), uavs }
+                for uav in 0..self.controllers.len() {
+                    let p = self.physics.positions()[uav];
+                    self.server.handle_pose(uav, t, p).expect("the physics' own poses are well formed");
+                }
+            }
+        }
+        let mut ack = None;
+        loop {
+            let mut delivered = false;
+            while let Some(out) = self.server.poll_output() {
+                delivered = true;
+                observer.on_server_output(&out, &self.server);
+                if let ServerOutput::TickAck { t } = out {
+                    ack = Some(t);
+                } else {
+                    self.deliver_server_output(out);
+                }
+            }
+            for uav in 0..self.controllers.len() {
+                while let Some(out) = self.controllers[uav].poll_output() {
+                    delivered = true;
+                    observer.on_controller_output(&out, &self.controllers[uav]);
+                    self.deliver_controller_output(uav, out);
+                }
+            }
+            if !delivered {
+                break;
+            }
+        }
+        let t = ack.expect("in lockstep every UAV has its next goal by the end of the tick");
+        self.physics.handle_tick_ack(t);
+        self.metrics.end_of_tick(t, self.physics.is_finished());
+    }
+
+    fn deliver_server_output(&mut self, out: ServerOutput) {
+        match out {
+            ServerOutput::Setpoint { uav, position } => {
+                self.physics
+                    .handle_setpoint(uav, position)
+                    .expect("the action server's setpoints are on the grid");
+            }
+            ServerOutput::State { uav } => {
+                let update = self.server.state_update(uav);
+                for c in &mut self.controllers {
+                    c.handle_state(update);
+                }
+                self.metrics.on_collisions(uav, self.server.core().world().uav_collisions()[uav]);
+            }
+            ServerOutput::Reward { pop, .. } => self.metrics.on_pop(pop.uav),
+            ServerOutput::GoalEnded { uav, goal } => {
+                let g = self.server.goal(uav, goal).expect("an ended goal is remembered");
+                self.failed_moves += u64::from(g.status == GoalStatus::Aborted);
+                let r = g.result.as_ref().expect("an ended goal has its result");
+                let (reward, state, t) = (r.result.reward, r.result.state.clone(), r.t);
+                self.controllers[uav].handle_result(reward, state, t);
+            }
+            ServerOutput::Bubbles
+            | ServerOutput::Markers
+            | ServerOutput::Feedback { .. }
+            | ServerOutput::Statuses { .. }
+            | ServerOutput::TickAck { .. }
+            | ServerOutput::Log { .. } => {}
+        }
+    }
+
+    fn deliver_controller_output(&mut self, uav: usize, out: ControllerOutput) {
+        match out {
+            ControllerOutput::SendGoal { mv } => {
+                self.goals_sent += 1;
+                let mut id = [0u8; 16];
+                id[..8].copy_from_slice(&self.goals_sent.to_le_bytes());
+                let verdict = self.server.handle_goal(uav, id, Ok(MoveGoal::Step(mv)));
+                self.controllers[uav].handle_goal_response(verdict.accepted);
+            }
+            ControllerOutput::Telemetry { decision, .. } => {
+                let telemetry = self.controllers[uav].controller().telemetry();
+                self.metrics.on_decision(uav, DecisionRecord::new(&decision, telemetry));
+            }
+            ControllerOutput::Log { .. } => {}
+        }
     }
 
     /// Runs to the end of the episode.
@@ -305,10 +251,10 @@ impl Engine {
             self.step(observer);
         }
         EpisodeResult {
-            off_target_pops: self.server.off_target_pops(),
+            off_target_pops: self.server.core().off_target_pops(),
             failed_moves: self.failed_moves,
             spec: self.spec,
-            samples: self.samples,
+            samples: self.metrics.into_samples(),
         }
     }
 }

@@ -6,6 +6,7 @@
 pub mod config;
 pub mod episode;
 pub mod experiment;
+pub mod metrics;
 pub mod seeds;
 pub mod stats;
 
@@ -14,3 +15,4 @@ pub use episode::{
     run_episode, Engine, EpisodeObserver, EpisodeResult, EpisodeSpec, NoObserver, Sample, UavSample,
 };
 pub use experiment::{episode_specs, run_episodes, summarize, ExperimentSummary};
+pub use metrics::{DecisionRecord, EpisodeMetrics};

@@ -5,13 +5,13 @@
 use nalgebra::Point3;
 use perpetua_msgs::builtin_interfaces::msg::Time;
 use perpetua_msgs::geometry_msgs::msg::Point;
-use perpetua_msgs::geometry_msgs::msg::{Pose, Quaternion, Vector3};
+use perpetua_msgs::geometry_msgs::msg::{Pose, PoseStamped, Quaternion, Vector3};
 use perpetua_msgs::perpetua_msgs::msg::UavState as UavStateMsg;
 use perpetua_msgs::perpetua_msgs::msg::{Bubble, Bubbles, LearningTelemetry, RewardCollected};
 use perpetua_msgs::std_msgs::msg::ColorRGBA;
 use perpetua_msgs::std_msgs::msg::Header;
 use perpetua_msgs::visualization_msgs::msg::{Marker, MarkerArray};
-use perpetua_world::{ActionServer, Cell, Direction, Grid, Pop, StateSpace, TimeReward, UavState, World};
+use perpetua_world::{ActionServerProtocol, Cell, Direction, Grid, Pop, TimeReward, UavState, World};
 
 /// The frame every position is in.
 pub const WORLD_FRAME: &str = "map";
@@ -135,94 +135,40 @@ pub fn markers(world: &World, positions: &[Point3<f64>], t: f64) -> MarkerArray 
     MarkerArray { markers }
 }
 
-/// The reward message of a pop, with the UAV's running total.
-pub fn reward_message(server: &ActionServer, pop: &Pop, t: f64) -> RewardCollected {
-    let b = &server.world().bubbles()[pop.bubble];
+/// The reward message of a pop; `total`: the UAV's pops so far, this one included.
+pub fn reward_message(server: &ActionServerProtocol, pop: &Pop, total: u32) -> RewardCollected {
+    let b = &server.core().world().bubbles()[pop.bubble];
     RewardCollected {
-        header: header(t),
+        header: header(server.now()),
         uav_id: pop.uav as u32,
         bubble_name: b.name.clone(),
         bubble_position: point(&b.position),
         reward: 1,
-        total: server.pops()[pop.uav],
+        total,
     }
 }
 
 /// UAV `uav`'s state message now: its 7-field state, move and collisions.
-pub fn state_update(
-    server: &ActionServer,
-    space: &StateSpace,
-    uav: usize,
-    t: f64,
-    positions: &[Point3<f64>],
-) -> UavStateMsg {
-    let grid = &server.world().config().grid;
-    let state = server.state_of(uav, t, positions);
-    let target = server.active_move(uav).map(|m| m.target);
-    let mut msg = state_message(grid, uav, t, &positions[uav], &state, space.index(&state), target);
-    msg.collisions = server.world().uav_collisions()[uav];
+pub fn state_update(server: &ActionServerProtocol, uav: usize) -> UavStateMsg {
+    let grid = &server.core().world().config().grid;
+    let (state, position, collisions) = server.state_report(uav);
+    let target = server.core().active_move(uav).map(|m| m.target);
+    let index = server.space().index(&state);
+    let mut msg = state_message(grid, uav, server.now(), &position, &state, index, target);
+    msg.collisions = collisions;
     msg
 }
 
+/// A UAV's pose message at `t`.
+pub fn pose_message(p: &Point3<f64>, t: f64) -> PoseStamped {
+    PoseStamped {
+        header: header(t),
+        pose: Pose { position: point(p), orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 } },
+    }
+}
+
 /// The default of the action server's `state_period_s`, simulated s.
-pub const STATE_PERIOD_S: f64 = 0.1;
-
-/// When the action server publishes its latched topics, for the node and
-/// the in-process recorder alike: each UAV's state when its fields change
-/// (all but the measured position) or `state_period` after the last one,
-/// the bubbles when they change and every second, the markers every 0.1 s,
-/// all in simulated time.
-#[derive(Debug, Clone)]
-pub struct PublishSchedule {
-    state_period: f64,
-    last_states: Vec<Option<(f64, UavStateMsg)>>,
-    next_bubbles: f64,
-    next_markers: f64,
-}
-
-impl PublishSchedule {
-    /// Nothing published yet.
-    pub fn new(uavs: usize, state_period: f64) -> Self {
-        Self { state_period, last_states: vec![None; uavs], next_bubbles: 0.0, next_markers: 0.0 }
-    }
-
-    /// `msg`, UAV `uav`'s state at `t`, if it is due (it then counts as
-    /// published).
-    pub fn state(&mut self, uav: usize, msg: UavStateMsg, t: f64) -> Option<&UavStateMsg> {
-        let due = match &self.last_states[uav] {
-            None => true,
-            Some((lt, last)) => {
-                last.waypoint != msg.waypoint
-                    || last.time_rewards != msg.time_rewards
-                    || last.direction != msg.direction
-                    || last.moving != msg.moving
-                    || last.target != msg.target
-                    || last.collisions != msg.collisions
-                    || t - lt + 1e-9 >= self.state_period
-            }
-        };
-        due.then(|| &self.last_states[uav].insert((t, msg)).1)
-    }
-
-    /// Whether the bubbles are due at `t`; `changed`: a pop, a relapse or a
-    /// service changed them since they were last published.
-    pub fn bubbles(&mut self, t: f64, changed: bool) -> bool {
-        let periodic = t + 1e-9 >= self.next_bubbles;
-        if periodic {
-            self.next_bubbles = t + 1.0;
-        }
-        changed || periodic
-    }
-
-    /// Whether the markers are due at `t`.
-    pub fn markers(&mut self, t: f64) -> bool {
-        let due = t + 1e-9 >= self.next_markers;
-        if due {
-            self.next_markers = t + 0.1;
-        }
-        due
-    }
-}
+pub use perpetua_world::protocol::STATE_PERIOD_S;
 
 /// One decision's learning telemetry.
 pub fn telemetry_message(

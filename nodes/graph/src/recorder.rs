@@ -5,20 +5,20 @@
 use std::path::Path;
 
 use nalgebra::Point3;
-use perpetua_agent::{Algorithm, Decision, Telemetry};
+use perpetua_agent::{Algorithm, ControllerOutput, ControllerProtocol};
 use perpetua_engine::EpisodeObserver;
-use perpetua_msgs::geometry_msgs::msg::{PointStamped, Pose, PoseStamped, Quaternion};
+use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
 use perpetua_msgs::perpetua_msgs::msg::{
     Bubbles, LearningTelemetry, RewardCollected, UavState as UavStateMsg,
 };
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_msgs::visualization_msgs::msg::MarkerArray;
-use perpetua_world::{ActionServer, Grid, LawsOutcome, StateSpace};
+use perpetua_world::{ActionServerProtocol, ServerOutput};
 
 use crate::bag::{BagError, BagSummary, BagWriter, Qos, TopicSpec};
 use crate::messages::{
-    bubbles, header, markers, point, reward_message, reward_topic, state_topic, state_update,
-    telemetry_message, time, uav_topic, PublishSchedule, EVENT_DEPTH, STATE_PERIOD_S,
+    bubbles, header, markers, point, pose_message, reward_message, reward_topic, state_topic, state_update,
+    telemetry_message, time, uav_topic, EVENT_DEPTH,
 };
 
 const STREAM: Qos = Qos { transient_local: false, depth: 10 };
@@ -44,12 +44,11 @@ pub fn graph_topics(uavs: usize) -> Vec<TopicSpec> {
     t
 }
 
-/// Records an engine episode into a bag.
+/// Records an engine episode into a bag: what the nodes would publish,
+/// built from the protocols' outputs by the same message builders.
 pub struct BagRecorder {
     writer: BagWriter,
-    space: StateSpace,
     algorithm: Algorithm,
-    schedule: PublishSchedule,
     error: Option<BagError>,
 }
 
@@ -57,22 +56,20 @@ fn ns(t: f64) -> u64 {
     (t * 1e9).round() as u64
 }
 
+/// Where a UAV's topics start in [`graph_topics`]' order, and their offsets.
+fn uav_topic_index(uav: usize, offset: usize) -> usize {
+    3 + 5 * uav + offset
+}
+const POSE: usize = 0;
+const SETPOINT: usize = 1;
+const STATE: usize = 2;
+const REWARD: usize = 3;
+const TELEMETRY: usize = 4;
+
 impl BagRecorder {
     /// A recorder writing the bag directory `dir`.
-    pub fn create(
-        dir: &Path,
-        grid: Grid,
-        bubbles: usize,
-        uavs: usize,
-        algorithm: Algorithm,
-    ) -> Result<Self, BagError> {
-        Ok(Self {
-            writer: BagWriter::create(dir, graph_topics(uavs))?,
-            space: StateSpace::new(&grid, bubbles).expect("checked by the config loader"),
-            algorithm,
-            schedule: PublishSchedule::new(uavs, STATE_PERIOD_S),
-            error: None,
-        })
+    pub fn create(dir: &Path, uavs: usize, algorithm: Algorithm) -> Result<Self, BagError> {
+        Ok(Self { writer: BagWriter::create(dir, graph_topics(uavs))?, algorithm, error: None })
     }
 
     fn put<M: perpetua_msgs::RosMessage>(&mut self, topic: usize, t: f64, m: &M) {
@@ -93,51 +90,49 @@ impl BagRecorder {
 }
 
 impl EpisodeObserver for BagRecorder {
-    fn on_physics(&mut self, t: f64, positions: &[Point3<f64>]) {
+    fn on_tick(&mut self, t: f64, positions: &[Point3<f64>]) {
         for (u, p) in positions.iter().enumerate() {
-            let pose = PoseStamped {
-                header: header(t),
-                pose: Pose { position: point(p), orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 } },
-            };
-            self.put(3 + 5 * u, t, &pose);
+            self.put(uav_topic_index(u, POSE), t, &pose_message(p, t));
         }
         self.put(0, t, &Clock { clock: time(t) });
     }
 
-    fn on_laws(&mut self, t: f64, positions: &[Point3<f64>], outcome: &LawsOutcome, server: &ActionServer) {
-        for pop in &outcome.pops {
-            let msg = reward_message(server, pop, t);
-            self.put(3 + 5 * pop.uav + 3, t, &msg);
-        }
-        let changed = !outcome.pops.is_empty() || !outcome.relapses.is_empty();
-        if self.schedule.bubbles(t, changed) {
-            let m = bubbles(server.world(), t);
-            self.put(2, t, &m);
-        }
-        if self.schedule.markers(t) {
-            let m = markers(server.world(), positions, t);
-            self.put(1, t, &m);
-        }
-        for u in 0..positions.len() {
-            let msg = state_update(server, &self.space, u, t, positions);
-            if let Some(msg) = self.schedule.state(u, msg, t) {
-                let msg = msg.clone();
-                self.put(3 + 5 * u + 2, t, &msg);
+    fn on_server_output(&mut self, output: &ServerOutput, server: &ActionServerProtocol) {
+        let t = server.now();
+        match output {
+            ServerOutput::Setpoint { uav, position } => {
+                self.put(
+                    uav_topic_index(*uav, SETPOINT),
+                    t,
+                    &PointStamped { header: header(t), point: point(position) },
+                );
             }
+            ServerOutput::State { uav } => {
+                let m = state_update(server, *uav);
+                self.put(uav_topic_index(*uav, STATE), t, &m);
+            }
+            ServerOutput::Reward { pop, total } => {
+                let m = reward_message(server, pop, *total);
+                self.put(uav_topic_index(pop.uav, REWARD), t, &m);
+            }
+            ServerOutput::Bubbles => {
+                let m = bubbles(server.core().world(), t);
+                self.put(2, t, &m);
+            }
+            ServerOutput::Markers => {
+                let m = markers(server.core().world(), server.positions(), t);
+                self.put(1, t, &m);
+            }
+            _ => {}
         }
     }
 
-    fn on_decision(
-        &mut self,
-        t: f64,
-        uav: usize,
-        decision: &Decision,
-        telemetry: &Telemetry,
-        state_index: u64,
-        setpoint: Point3<f64>,
-    ) {
-        self.put(3 + 5 * uav + 1, t, &PointStamped { header: header(t), point: point(&setpoint) });
-        let m = telemetry_message(uav, self.algorithm, decision, telemetry, t, state_index);
-        self.put(3 + 5 * uav + 4, t, &m);
+    fn on_controller_output(&mut self, output: &ControllerOutput, controller: &ControllerProtocol) {
+        if let ControllerOutput::Telemetry { t, decision, state_index } = output {
+            let uav = controller.uav();
+            let tel = controller.controller().telemetry();
+            let m = telemetry_message(uav, self.algorithm, decision, tel, *t, *state_index);
+            self.put(uav_topic_index(uav, TELEMETRY), *t, &m);
+        }
     }
 }

@@ -6,6 +6,10 @@
 //! simulated time by one tick; the node or the engine decides when.
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod protocol;
+
+pub use protocol::{Pacing, PhysicsInputError, PhysicsOutput, PhysicsProtocol};
+
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

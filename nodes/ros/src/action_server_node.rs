@@ -5,11 +5,11 @@
 //! serves `add_model`/`delete_model`, and executes each UAV's moves as the
 //! `uav_N/move` action, sending the setpoints.
 
-use std::collections::VecDeque;
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
-use nalgebra::Point3;
+use perpetua_graph::messages;
 use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
 use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_Result};
 use perpetua_msgs::perpetua_msgs::msg::{Bubbles, RewardCollected, UavState as UavStateMsg};
@@ -19,9 +19,12 @@ use perpetua_msgs::perpetua_msgs::srv::{
 use perpetua_msgs::ros2::{action_type_name, service_type_name};
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_msgs::visualization_msgs::msg::MarkerArray;
-use perpetua_world::{ActionServer, Move as GridMove, MoveEnd, MoveGoal, MoveResult, StateSpace};
-use ros2_client::action::{ActionServerQosPolicies, GoalId};
-use ros2_client::action_msgs::{GoalInfo, GoalStatus, GoalStatusArray, GoalStatusEnum};
+use perpetua_world::{
+    ActionServerProtocol, CancelCode, CancelTarget, GoalRecord, GoalStatus, ResultAnswer, ServerOptions,
+    ServerOutput, Severity,
+};
+use ros2_client::action::{ActionServerQosPolicies, GetResultResponse, GoalId, SendGoalResponse};
+use ros2_client::action_msgs::{GoalInfo, GoalStatus as GoalStatusMsg, GoalStatusArray, GoalStatusEnum};
 use ros2_client::log::LogLevel;
 use ros2_client::{ParameterValue as P, RmwRequestId};
 
@@ -52,43 +55,138 @@ pub fn params() -> Vec<ParamSpec> {
             P::Boolean(false),
             "acknowledge each tick on tick_ack once the laws ran and every UAV whose move ended has its next goal",
         ),
-        ParamSpec::new(
-            "lockstep_goal_timeout_s",
-            P::Double(5.0),
-            "in lockstep, acknowledge a tick anyway after this many wall seconds without the goals",
-        ),
     ]);
     p
 }
 
 type MoveServer = ros2_client::action::ActionServer<Move_Goal, Move_Result, Move_Feedback>;
 
-/// One UAV's goal, from acceptance until its result has been fetched.
-struct Goal {
-    id: GoalId,
-    accepted: ros2_client::builtin_interfaces::Time,
-    status: GoalStatusEnum,
-    result: Option<Move_Result>,
-    result_requests: Vec<RmwRequestId>,
+fn goal_id(id: GoalId) -> perpetua_world::GoalId {
+    *id.uuid.as_bytes()
 }
 
-fn goal_of(msg: &Move_Goal, grid: &perpetua_world::Grid) -> Result<MoveGoal, String> {
-    if msg.r#move.is_empty() {
-        let p = point3(&msg.target);
-        if !p.iter().all(|v| v.is_finite()) {
-            return Err(format!("target {:?} is not finite", msg.target));
+fn ros_goal_id(id: perpetua_world::GoalId) -> GoalId {
+    GoalId { uuid: uuid::Uuid::from_bytes(id) }
+}
+
+fn status_enum(s: GoalStatus) -> GoalStatusEnum {
+    match s {
+        GoalStatus::Unknown => GoalStatusEnum::Unknown,
+        GoalStatus::Accepted => GoalStatusEnum::Accepted,
+        GoalStatus::Executing => GoalStatusEnum::Executing,
+        GoalStatus::Canceling => GoalStatusEnum::Canceling,
+        GoalStatus::Succeeded => GoalStatusEnum::Succeeded,
+        GoalStatus::Canceled => GoalStatusEnum::Canceled,
+        GoalStatus::Aborted => GoalStatusEnum::Aborted,
+    }
+}
+
+fn stamp(ns: i64) -> ros2_client::builtin_interfaces::Time {
+    ros2_client::builtin_interfaces::Time::from_nanos(ns)
+}
+
+/// The result message of an ended goal.
+fn result_message(grid: &perpetua_world::Grid, uav: usize, g: &GoalRecord) -> Move_Result {
+    let Some(r) = &g.result else { return Move_Result::default() };
+    Move_Result {
+        success: r.result.success(),
+        message: r.result.message.clone(),
+        reward: r.result.reward,
+        state: state_message(grid, uav, r.t, &r.position, &r.result.state, r.state_index, None),
+    }
+}
+
+/// The action server's endpoints.
+struct Endpoints {
+    setpoints: Vec<ros2_client::Publisher<PointStamped>>,
+    states: Vec<ros2_client::Publisher<UavStateMsg>>,
+    rewards: Vec<ros2_client::Publisher<RewardCollected>>,
+    moves: Vec<MoveServer>,
+    ack: ros2_client::Publisher<Clock>,
+    bubbles: ros2_client::Publisher<Bubbles>,
+    markers: ros2_client::Publisher<MarkerArray>,
+}
+
+/// Logs a failed publish or reply: the node goes on.
+fn logged<E: std::fmt::Debug>(ros: &RosNode, what: &str, r: Result<(), E>) {
+    if let Err(e) = r {
+        ros.log(LogLevel::Warn, &format!("{what} failed: {e:?}"));
+    }
+}
+
+/// Publishes, sends and logs what the protocol put out.
+fn publish_outputs(
+    ros: &RosNode,
+    protocol: &mut ActionServerProtocol,
+    out: &Endpoints,
+    waiting_results: &mut HashMap<(usize, perpetua_world::GoalId), Vec<RmwRequestId>>,
+) {
+    let grid = protocol.core().world().config().grid.clone();
+    while let Some(o) = protocol.poll_output() {
+        let now = protocol.now();
+        match o {
+            ServerOutput::Setpoint { uav, position } => logged(
+                ros,
+                "publishing a setpoint",
+                out.setpoints[uav].publish(PointStamped { header: header(now), point: point(&position) }),
+            ),
+            ServerOutput::State { uav } => logged(
+                ros,
+                "publishing a state",
+                out.states[uav].publish(messages::state_update(protocol, uav)),
+            ),
+            ServerOutput::Reward { pop, total } => logged(
+                ros,
+                "publishing a reward",
+                out.rewards[pop.uav].publish(messages::reward_message(protocol, &pop, total)),
+            ),
+            ServerOutput::Bubbles => logged(
+                ros,
+                "publishing the bubbles",
+                out.bubbles.publish(messages::bubbles(protocol.core().world(), now)),
+            ),
+            ServerOutput::Markers => logged(
+                ros,
+                "publishing the markers",
+                out.markers.publish(messages::markers(protocol.core().world(), protocol.positions(), now)),
+            ),
+            ServerOutput::Feedback { uav, goal } => {
+                if let Some((p, left)) = protocol.core().feedback(uav, protocol.positions()) {
+                    let feedback = Move_Feedback { position: point(&p), distance_left: left };
+                    logged(
+                        ros,
+                        "sending feedback",
+                        out.moves[uav].send_feedback(ros_goal_id(goal), feedback),
+                    );
+                }
+            }
+            ServerOutput::GoalEnded { uav, goal } => {
+                let Some(g) = protocol.goal(uav, goal) else { continue };
+                let (status, result) = (status_enum(g.status), result_message(&grid, uav, g));
+                for req in waiting_results.remove(&(uav, goal)).unwrap_or_default() {
+                    let response = GetResultResponse { status, result: result.clone() };
+                    logged(ros, "sending a move result", out.moves[uav].send_result(req, response));
+                }
+            }
+            ServerOutput::Statuses { uav } => {
+                let list = protocol
+                    .goal_statuses(uav)
+                    .map(|g| GoalStatusMsg {
+                        goal_info: GoalInfo { goal_id: ros_goal_id(g.id), stamp: stamp(g.accepted_ns) },
+                        status: status_enum(g.status),
+                    })
+                    .collect();
+                logged(
+                    ros,
+                    "publishing goal statuses",
+                    out.moves[uav].send_goal_statuses(GoalStatusArray { status_list: list }),
+                );
+            }
+            ServerOutput::TickAck { t } => {
+                logged(ros, "acknowledging a tick", out.ack.publish(Clock { clock: time(t) }))
+            }
+            ServerOutput::Log { severity, message } => ros.log(log_level(severity), &message),
         }
-        grid.cell_at(&p)
-            .map(MoveGoal::Waypoint)
-            .ok_or_else(|| format!("target {:?} is not a way-point of the grid", msg.target))
-    } else {
-        GridMove::from_name(&msg.r#move).map(MoveGoal::Step).ok_or_else(|| {
-            format!(
-                "unknown move '{}'; allowed: move_left, move_right, move_backward, move_forward, move_down, \
-                 move_up, or an empty move with a target way-point",
-                msg.r#move
-            )
-        })
     }
 }
 
@@ -102,20 +200,28 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         .ok_or_else(|| anyhow!("parameter 'uavs' must be at least 1"))?;
     let mapping = service_mapping(&ros.string("service_mapping"))?;
     let grid = config.world.grid.clone();
-    let space = StateSpace::new(&grid, config.world.bubbles.len()).expect("checked by the config loader");
-    let mut core = ActionServer::new(&config.world, config.move_params(), n);
+    let options = ServerOptions {
+        state_period_s: ros.f64("state_period_s"),
+        lockstep: matches!(ros.param("lockstep"), P::Boolean(true)),
+    };
+    let mut protocol = ActionServerProtocol::new(&config.world, config.move_params(), n, options);
 
     let mut pose_subs = Vec::new();
-    let mut setpoint_pubs = Vec::new();
-    let mut state_pubs = Vec::new();
-    let mut reward_pubs = Vec::new();
-    let mut move_servers: Vec<MoveServer> = Vec::new();
     let service_qos = stream_qos(10);
+    let mut out = Endpoints {
+        setpoints: Vec::new(),
+        states: Vec::new(),
+        rewards: Vec::new(),
+        moves: Vec::new(),
+        ack: ros.publisher::<Clock>("tick_ack", &stream_qos(10))?,
+        bubbles: ros.publisher::<Bubbles>("bubbles", &latched_qos(1))?,
+        markers: ros.publisher::<MarkerArray>("markers", &latched_qos(1))?,
+    };
     for uav in 0..n {
         pose_subs.push(ros.subscription::<PoseStamped>(&uav_topic(uav, "pose"), &stream_qos(10))?);
-        setpoint_pubs.push(ros.publisher::<PointStamped>(&uav_topic(uav, "setpoint"), &latched_qos(1))?);
-        state_pubs.push(ros.publisher::<UavStateMsg>(&state_topic(uav), &latched_qos(1))?);
-        reward_pubs.push(ros.publisher::<RewardCollected>(&reward_topic(uav), &latched_qos(EVENT_DEPTH))?);
+        out.setpoints.push(ros.publisher::<PointStamped>(&uav_topic(uav, "setpoint"), &latched_qos(1))?);
+        out.states.push(ros.publisher::<UavStateMsg>(&state_topic(uav), &latched_qos(1))?);
+        out.rewards.push(ros.publisher::<RewardCollected>(&reward_topic(uav), &latched_qos(EVENT_DEPTH))?);
         let qos = ActionServerQosPolicies {
             goal_service: service_qos.clone(),
             result_service: service_qos.clone(),
@@ -124,16 +230,13 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             status_publisher: latched_qos(1),
         };
         let name = ros.names.name(&uav_topic(uav, "move"))?;
-        move_servers.push(ros.node.create_action_server::<Move_Goal, Move_Result, Move_Feedback>(
+        out.moves.push(ros.node.create_action_server::<Move_Goal, Move_Result, Move_Feedback>(
             mapping,
             &name,
             &action_type_name::<Move>(),
             qos,
         )?);
     }
-    let ack_pub = ros.publisher::<Clock>("tick_ack", &stream_qos(10))?;
-    let bubbles_pub = ros.publisher::<Bubbles>("bubbles", &latched_qos(1))?;
-    let markers_pub = ros.publisher::<MarkerArray>("markers", &latched_qos(1))?;
     let name = ros.names.name("add_model")?;
     let add_server = ros.node.create_server::<AddModel_Request, AddModel_Response>(
         mapping,
@@ -159,353 +262,126 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         ),
     );
 
-    let mut latest: Vec<Option<(f64, Point3<f64>)>> = vec![None; n];
-    let mut positions: Vec<Point3<f64>> = vec![Point3::origin(); n];
-    let mut now = -1.0f64;
-    let mut goals: Vec<Option<Goal>> = (0..n).map(|_| None).collect();
-    let mut finished: Vec<VecDeque<Goal>> = (0..n).map(|_| VecDeque::new()).collect();
-    let mut schedule = perpetua_graph::messages::PublishSchedule::new(n, ros.f64("state_period_s"));
-    let mut bubbles_dirty = true;
-    let lockstep = matches!(ros.param("lockstep"), P::Boolean(true));
-    let goal_timeout = Duration::from_secs_f64(ros.f64("lockstep_goal_timeout_s").max(0.0));
-    let mut pending_ack: Option<(f64, Instant)> = None;
-    let mut acked = f64::NAN;
-    // Where the scan of the current tick's finished moves goes on.
-    let mut scan_from: Option<usize> = None;
-
-    let publish_status = |server: &MoveServer, current: &Option<Goal>, done: &VecDeque<Goal>| {
-        let list = current.iter().chain(done.iter()).map(|g| GoalStatus {
-            goal_info: GoalInfo { goal_id: g.id, stamp: g.accepted },
-            status: g.status,
-        });
-        let _ = server.send_goal_statuses(GoalStatusArray { status_list: list.collect() });
-    };
-
+    let mut waiting_results: HashMap<(usize, perpetua_world::GoalId), Vec<RmwRequestId>> = HashMap::new();
+    let mut waiting_since: Option<((f64, usize), Instant)> = None;
     loop {
         let mut idle = true;
-        // Poses: a tick is complete when every UAV has reported the same stamp.
         for (uav, sub) in pose_subs.iter().enumerate() {
             idle &= !ros.take_all(sub, &format!("pose of UAV {uav}"), |pose| {
-                let p = point3(&pose.pose.position);
-                if !p.iter().all(|v| v.is_finite()) {
-                    return Err("not finite".into());
-                }
-                latest[uav] = Some((seconds(&pose.header.stamp), p));
-                Ok(())
+                protocol.handle_pose(uav, seconds(&pose.header.stamp), point3(&pose.pose.position))
             });
+            publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
         }
-        let tick = match latest.first().copied().flatten() {
-            Some((t, _)) if t > now && latest.iter().all(|l| l.is_some_and(|(lt, _)| lt == t)) => Some(t),
-            Some((t, _)) if lockstep && t == acked && pending_ack.is_none() => {
-                // The physics sent an acknowledged tick again: it missed the ack.
-                let _ = ack_pub.publish(Clock { clock: time(t) });
-                latest.iter_mut().for_each(|l| *l = None);
-                None
-            }
-            _ => None,
-        };
-        if let Some(t) = tick {
-            now = t;
-            for (uav, l) in latest.iter().enumerate() {
-                positions[uav] = l.expect("complete tick").1;
-            }
-            let laws = core.apply_laws(t, &positions);
-            for pop in &laws.pops {
-                let _ = reward_pubs[pop.uav].publish(perpetua_graph::messages::reward_message(&core, pop, t));
-            }
-            bubbles_dirty |= !laws.pops.is_empty() || !laws.relapses.is_empty();
-            scan_from = Some(0);
-        }
-
-        if lockstep && tick.is_some() {
-            pending_ack = Some((now, Instant::now()));
-        }
-
-        // The moves that end at this tick, finished in UAV order. In lockstep
-        // the scan pauses after each until that UAV has its next goal and
-        // its new state is out, as the in-process engine lets each UAV
-        // decide before it finishes the next one's move: UAV 1 decides
-        // knowing UAV 0's new target, and UAV 0 while UAV 1 still flies.
-        let forced = pending_ack.is_some_and(|(_, since)| since.elapsed() > goal_timeout);
-        let resume = match scan_from {
-            Some(0) => true,
-            Some(from) => !lockstep || forced || core.active_move(from - 1).is_some(),
-            None => false,
-        };
-        if let Some(from) = scan_from.filter(|_| resume) {
-            scan_from = None;
-            let t = now;
-            for uav in from..n {
-                if let Some(result) = core.finish_move(uav, t, &positions) {
-                    let status =
-                        if result.success() { GoalStatusEnum::Succeeded } else { GoalStatusEnum::Aborted };
-                    if !result.success() {
-                        ros.log(LogLevel::Warn, &format!("UAV {uav}: {}", result.message));
-                    }
-                    complete(
-                        &grid,
-                        &space,
-                        uav,
-                        t,
-                        &positions,
-                        &mut goals[uav],
-                        &mut finished[uav],
-                        &move_servers[uav],
-                        status,
-                        &result,
-                    );
-                    publish_status(&move_servers[uav], &goals[uav], &finished[uav]);
-                    if lockstep && !forced && uav + 1 < n {
-                        scan_from = Some(uav + 1);
-                        break;
-                    }
-                } else if let (Some(g), Some((p, left))) = (&goals[uav], core.feedback(uav, &positions)) {
-                    let _ = move_servers[uav]
-                        .send_feedback(g.id, Move_Feedback { position: point(&p), distance_left: left });
-                }
-            }
-        }
-
-        // Goals, results and cancels of each UAV's move action.
         for uav in 0..n {
-            let server = &move_servers[uav];
-            while let Ok(Some((req_id, request))) = server.receive_goal() {
+            while let Ok(Some((req_id, request))) = out.moves[uav].receive_goal() {
                 idle = false;
-                let verdict = if now < 0.0 {
-                    Err("no pose received yet from the physics node".to_owned())
-                } else {
-                    goal_of(&request.goal, &grid)
-                        .and_then(|g| core.start_move(uav, g, now, &positions).map_err(|e| e.to_string()))
+                let goal = perpetua_world::protocol::move_goal(
+                    &grid,
+                    &request.goal.r#move,
+                    point3(&request.goal.target),
+                );
+                let verdict = protocol.handle_goal(uav, goal_id(request.goal_id), goal);
+                let response =
+                    SendGoalResponse { accepted: verdict.accepted, stamp: stamp(verdict.stamp_ns) };
+                logged(&ros, "answering a move goal", out.moves[uav].send_goal_response(req_id, response));
+                publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
+            }
+            while let Ok(Some((req_id, request))) = out.moves[uav].receive_result_request() {
+                idle = false;
+                let id = goal_id(request.goal_id);
+                let response = match protocol.handle_result_request(uav, id) {
+                    ResultAnswer::Pending => {
+                        waiting_results.entry((uav, id)).or_default().push(req_id);
+                        continue;
+                    }
+                    ResultAnswer::Ended(g) => GetResultResponse {
+                        status: status_enum(g.status),
+                        result: result_message(&grid, uav, g),
+                    },
+                    ResultAnswer::Unknown => {
+                        GetResultResponse { status: GoalStatusEnum::Unknown, result: Move_Result::default() }
+                    }
                 };
-                let stamp =
-                    ros2_client::builtin_interfaces::Time::from_nanos((now.max(0.0) * 1e9).round() as i64);
-                match verdict {
-                    Ok(setpoint) => {
-                        let _ = setpoint_pubs[uav]
-                            .publish(PointStamped { header: header(now), point: point(&setpoint) });
-                        let _ = server.send_goal_response(
-                            req_id,
-                            ros2_client::action::SendGoalResponse { accepted: true, stamp },
-                        );
-                        goals[uav] = Some(Goal {
-                            id: request.goal_id,
-                            accepted: stamp,
-                            status: GoalStatusEnum::Executing,
-                            result: None,
-                            result_requests: Vec::new(),
-                        });
-                    }
-                    Err(reason) => {
-                        ros.log(LogLevel::Warn, &format!("rejected a move goal for UAV {uav}: {reason}"));
-                        let _ = server.send_goal_response(
-                            req_id,
-                            ros2_client::action::SendGoalResponse { accepted: false, stamp },
-                        );
-                    }
-                }
-                publish_status(server, &goals[uav], &finished[uav]);
+                logged(&ros, "sending a move result", out.moves[uav].send_result(req_id, response));
             }
-            while let Ok(Some((req_id, request))) = server.receive_result_request() {
-                idle = false;
-                let key = request.goal_id;
-                if let Some(g) = goals[uav].as_mut().filter(|g| g.id == key) {
-                    g.result_requests.push(req_id);
-                } else if let Some(g) = finished[uav].iter().find(|g| g.id == key) {
-                    let result = g.result.clone().unwrap_or_default();
-                    let _ = server.send_result(
-                        req_id,
-                        ros2_client::action::GetResultResponse { status: g.status, result },
-                    );
-                } else {
-                    let _ = server.send_result(
-                        req_id,
-                        ros2_client::action::GetResultResponse {
-                            status: GoalStatusEnum::Unknown,
-                            result: Move_Result::default(),
-                        },
-                    );
-                }
-            }
-            while let Ok(Some((req_id, request))) = server.receive_cancel_request() {
+            while let Ok(Some((req_id, request))) = out.moves[uav].receive_cancel_request() {
                 idle = false;
                 use ros2_client::action_msgs::{CancelGoalResponse, CancelGoalResponseEnum as Code};
-                let Some(named) = cancel_request_goal(&request) else {
+                let Some(target) = cancel_request_goal(&request) else {
                     ros.log(
                         LogLevel::Warn,
                         &format!("dropped a cancel request for UAV {uav}: not decodable"),
                     );
                     continue;
                 };
-                // One goal at a time per UAV: the current one, if the
-                // request names it (by id, by time, or all goals).
-                let current = goals[uav].as_ref().filter(|g| named.cancels(g.id, g.accepted));
-                let named_current = current.map(|g| (g.id, g.accepted));
-                let canceled = named_current.and_then(|g| Some((g, core.cancel_move(uav, now, &positions)?)));
-                let response = match canceled {
-                    Some(((goal_id, stamp), (result, hold))) => {
-                        let _ = setpoint_pubs[uav]
-                            .publish(PointStamped { header: header(now), point: point(&hold) });
-                        complete(
-                            &grid,
-                            &space,
-                            uav,
-                            now,
-                            &positions,
-                            &mut goals[uav],
-                            &mut finished[uav],
-                            server,
-                            GoalStatusEnum::Canceled,
-                            &result,
-                        );
-                        CancelGoalResponse {
-                            return_code: Code::None,
-                            goals_canceling: vec![GoalInfo { goal_id, stamp }],
-                        }
-                    }
-                    // As rcl answers: a named goal that already ended, one
-                    // never seen, or nothing to cancel.
-                    None => {
-                        let return_code = match named.goal_id {
-                            Some(id) if finished[uav].iter().any(|g| *g.id.uuid.as_bytes() == id) => {
-                                Code::GoalTerminated
-                            }
-                            Some(_) => Code::UnknownGoal,
-                            None => Code::Rejected,
-                        };
-                        CancelGoalResponse { return_code, goals_canceling: vec![] }
-                    }
+                let answer = protocol.handle_cancel(uav, target);
+                let response = CancelGoalResponse {
+                    return_code: match answer.code {
+                        CancelCode::None => Code::None,
+                        CancelCode::Rejected => Code::Rejected,
+                        CancelCode::UnknownGoal => Code::UnknownGoal,
+                        CancelCode::GoalTerminated => Code::GoalTerminated,
+                    },
+                    goals_canceling: answer
+                        .canceling
+                        .iter()
+                        .map(|&(id, ns)| GoalInfo { goal_id: ros_goal_id(id), stamp: stamp(ns) })
+                        .collect(),
                 };
-                let _ = server.send_cancel_response(req_id, response);
-                publish_status(server, &goals[uav], &finished[uav]);
-            }
-        }
-
-        if let Some((t, since)) = pending_ack.filter(|_| scan_from.is_none()) {
-            let all_moving = (0..n).all(|u| core.active_move(u).is_some());
-            if all_moving || since.elapsed() > goal_timeout {
-                if !all_moving {
-                    ros.log(
-                        LogLevel::Warn,
-                        &format!("lockstep: acknowledging t = {t:.2} s without every UAV's next goal"),
-                    );
-                }
-                let _ = ack_pub.publish(Clock { clock: time(t) });
-                pending_ack = None;
-                acked = t;
+                logged(
+                    &ros,
+                    "answering a cancel request",
+                    out.moves[uav].send_cancel_response(req_id, response),
+                );
+                publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
             }
         }
 
         // The bubble services.
         while let Ok(Some((req_id, request))) = delete_server.receive_request() {
             idle = false;
-            let t = now.max(0.0);
-            let response = match core.world_mut().delete_model(&request.name, t) {
-                Ok(_) => {
-                    bubbles_dirty = true;
-                    DeleteModel_Response {
-                        success: true,
-                        status_message: format!("deleted '{}'", request.name),
-                    }
-                }
-                Err(why) => DeleteModel_Response { success: false, status_message: why },
+            let response = match protocol.handle_delete_model(&request.name) {
+                Ok(status_message) => DeleteModel_Response { success: true, status_message },
+                Err(status_message) => DeleteModel_Response { success: false, status_message },
             };
-            let _ = delete_server.send_response(req_id, response);
+            logged(&ros, "answering /delete_model", delete_server.send_response(req_id, response));
+            publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
         }
         while let Ok(Some((req_id, request))) = add_server.receive_request() {
             idle = false;
             let position =
                 request.has_position.then_some([request.position.x, request.position.y, request.position.z]);
-            let response = match core.world_mut().add_model(&request.name, position) {
-                Ok(_) => {
-                    bubbles_dirty = true;
-                    AddModel_Response { success: true, status_message: format!("added '{}'", request.name) }
-                }
-                Err(why) => AddModel_Response { success: false, status_message: why },
+            let response = match protocol.handle_add_model(&request.name, position) {
+                Ok(status_message) => AddModel_Response { success: true, status_message },
+                Err(status_message) => AddModel_Response { success: false, status_message },
             };
-            let _ = add_server.send_response(req_id, response);
+            logged(&ros, "answering /add_model", add_server.send_response(req_id, response));
+            publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
         }
 
-        // State, bubbles and markers: only when a tick, a goal or a service
-        // changed something (time only moves with the ticks).
-        if now >= 0.0 && (tick.is_some() || !idle) {
-            for (uav, publisher) in state_pubs.iter().enumerate() {
-                let msg = perpetua_graph::messages::state_update(&core, &space, uav, now, &positions);
-                if let Some(msg) = schedule.state(uav, msg, now) {
-                    let _ = publisher.publish(msg.clone());
+        // Lockstep waits for the next goals as long as it takes; say so.
+        match (protocol.waiting_for_goals(), waiting_since) {
+            (Some(w), Some((since_w, since))) if w == since_w => {
+                if since.elapsed() > Duration::from_secs(5) {
+                    ros.log(
+                        LogLevel::Warn,
+                        &format!("lockstep: waiting for UAV {}'s next goal at t = {:.2} s", w.1, w.0),
+                    );
+                    waiting_since = Some((w, Instant::now()));
                 }
             }
-            if schedule.bubbles(now, bubbles_dirty) {
-                let _ = bubbles_pub.publish(perpetua_graph::messages::bubbles(core.world(), now));
-                bubbles_dirty = false;
-            }
-            if schedule.markers(now) {
-                let _ = markers_pub.publish(perpetua_graph::messages::markers(core.world(), &positions, now));
-            }
+            (w, _) => waiting_since = w.map(|w| (w, Instant::now())),
         }
-        if idle && tick.is_none() {
+        if idle {
             std::thread::sleep(Duration::from_micros(500));
         }
     }
 }
 
-/// Ends a UAV's goal with `status` and `result`, answering any result
-/// requests already waiting.
-#[allow(clippy::too_many_arguments)]
-fn complete(
-    grid: &perpetua_world::Grid,
-    space: &StateSpace,
-    uav: usize,
-    t: f64,
-    positions: &[Point3<f64>],
-    current: &mut Option<Goal>,
-    done: &mut VecDeque<Goal>,
-    server: &MoveServer,
-    status: GoalStatusEnum,
-    result: &MoveResult,
-) {
-    let Some(mut g) = current.take() else { return };
-    let message = match result.end {
-        MoveEnd::Reached | MoveEnd::TimedOut => result.message.clone(),
-        MoveEnd::Canceled => "canceled".to_owned(),
-    };
-    let msg = Move_Result {
-        success: result.success(),
-        message,
-        reward: result.reward,
-        state: state_message(grid, uav, t, &positions[uav], &result.state, space.index(&result.state), None),
-    };
-    for req in g.result_requests.drain(..) {
-        let _ =
-            server.send_result(req, ros2_client::action::GetResultResponse { status, result: msg.clone() });
-    }
-    g.status = status;
-    g.result = Some(msg);
-    // Keep the last few results for late result requests.
-    if done.len() >= 16 {
-        done.pop_front();
-    }
-    done.push_back(g);
-}
-
-/// What a cancel request names, as the ROS 2 action protocol reads it:
-/// a goal id (none: every goal) and a time (none: whenever accepted).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct CancelTarget {
-    goal_id: Option<[u8; 16]>,
-    accepted_up_to_ns: Option<i64>,
-}
-
-impl CancelTarget {
-    /// Whether the request cancels the goal `id` accepted at `accepted`:
-    /// both zero cancels all; an id cancels that goal; a time cancels the
-    /// goals accepted at or before it; both, either.
-    fn cancels(&self, id: GoalId, accepted: ros2_client::builtin_interfaces::Time) -> bool {
-        match (self.goal_id, self.accepted_up_to_ns) {
-            (None, None) => true,
-            (named, up_to) => {
-                named == Some(*id.uuid.as_bytes()) || up_to.is_some_and(|t| accepted.to_nanos() <= t)
-            }
-        }
+fn log_level(s: Severity) -> LogLevel {
+    match s {
+        Severity::Info => LogLevel::Info,
+        Severity::Warn => LogLevel::Warn,
     }
 }
 
@@ -516,10 +392,7 @@ fn cancel_request_goal(request: &ros2_client::action_msgs::CancelGoalRequest) ->
     let bytes = perpetua_msgs::to_cdr(request).ok()?;
     let info: perpetua_msgs::action_msgs::msg::GoalInfo = perpetua_msgs::from_cdr(&bytes).ok()?;
     let ns = i64::from(info.stamp.sec) * 1_000_000_000 + i64::from(info.stamp.nanosec);
-    Some(CancelTarget {
-        goal_id: Some(info.goal_id.uuid).filter(|id| *id != [0; 16]),
-        accepted_up_to_ns: Some(ns).filter(|&t| t != 0),
-    })
+    Some(CancelTarget::from_request(info.goal_id.uuid, ns))
 }
 
 #[cfg(test)]
@@ -537,13 +410,14 @@ mod tests {
     #[test]
     fn a_cancel_request_names_goals_as_the_action_protocol_says() {
         let (a, b) = (GoalId::new_random(), GoalId::new_random());
-        let accepted = Time::from_nanos(5_000_000_000);
+        let accepted = 5_000_000_000;
         let read = |id, ns| cancel_request_goal(&request(id, ns)).unwrap();
-        assert!(read(GoalId::ZERO, 0).cancels(a, accepted), "all goals");
-        assert!(read(a, 0).cancels(a, accepted) && !read(b, 0).cancels(a, accepted), "by id");
-        assert!(read(GoalId::ZERO, 5_000_000_000).cancels(a, accepted), "accepted at the time");
-        assert!(!read(GoalId::ZERO, 4_999_999_999).cancels(a, accepted), "accepted after it");
-        assert!(read(b, 6_000_000_000).cancels(a, accepted), "another id, but accepted before the time");
+        let a_id = goal_id(a);
+        assert!(read(GoalId::ZERO, 0).cancels(a_id, accepted), "all goals");
+        assert!(read(a, 0).cancels(a_id, accepted) && !read(b, 0).cancels(a_id, accepted), "by id");
+        assert!(read(GoalId::ZERO, 5_000_000_000).cancels(a_id, accepted), "accepted at the time");
+        assert!(!read(GoalId::ZERO, 4_999_999_999).cancels(a_id, accepted), "accepted after it");
+        assert!(read(b, 6_000_000_000).cancels(a_id, accepted), "another id, but accepted before the time");
         assert_eq!(read(a, 0).goal_id, Some(*a.uuid.as_bytes()));
     }
 }

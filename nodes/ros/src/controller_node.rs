@@ -7,12 +7,12 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail};
-use perpetua_agent::{Algorithm, Controller, Decision};
+use perpetua_agent::{Algorithm, Controller, ControllerOptions, ControllerOutput, ControllerProtocol};
 use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_Result};
 use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, UavState as UavStateMsg};
 use perpetua_msgs::ros2::action_type_name;
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
-use perpetua_world::{OtherUav, StateSpace, UavState};
+use perpetua_world::{Grid, Severity, StateSpace, StateUpdate};
 use ros2_client::action::{ActionClientQosPolicies, GoalId};
 use ros2_client::log::LogLevel;
 use ros2_client::{ParameterValue as P, RmwRequestId};
@@ -47,15 +47,39 @@ pub fn params() -> Vec<ParamSpec> {
 
 type MoveClient = ros2_client::action::ActionClient<Move_Goal, Move_Result, Move_Feedback>;
 
-enum Phase {
-    /// Waiting for this UAV's state before the first decision.
-    Start,
-    /// The goal was sent; waiting for it to be accepted.
-    Sent { request: RmwRequestId, goal: GoalId, decision: Decision, state_index: u64, at: Instant },
-    /// Accepted; waiting for the result.
-    Running { request: RmwRequestId, at: Instant },
-    /// Rejected: decide again after a pause.
-    Retry { at: Instant },
+/// Where the goal is on the wire.
+enum InFlight {
+    /// Nothing sent.
+    None,
+    /// The goal was sent; waiting for its answer.
+    Sent { request: RmwRequestId, goal: GoalId, at: Instant },
+    /// Accepted; the result was requested.
+    Running { request: RmwRequestId },
+}
+
+/// A state message as the protocol takes it, or why it is malformed.
+fn state_update(
+    grid: &Grid,
+    space: &StateSpace,
+    bubbles: usize,
+    m: &UavStateMsg,
+) -> Result<StateUpdate, String> {
+    let state = state_of_message(grid, bubbles, m)?;
+    let target = if m.moving {
+        Some(
+            grid.cell_at(&point3(&m.target))
+                .ok_or_else(|| format!("target {:?} is not on the grid", m.target))?,
+        )
+    } else {
+        None
+    };
+    Ok(StateUpdate {
+        uav: m.uav_id as usize,
+        t: seconds(&m.header.stamp),
+        waypoint: state.waypoint,
+        state_index: space.index(&state),
+        target,
+    })
 }
 
 /// Runs the controller until it is stopped.
@@ -76,7 +100,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let grid = config.world.grid.clone();
     let bubbles = config.world.bubbles.len();
     let space = StateSpace::new(&grid, bubbles).expect("checked by the config loader");
-    let mut controller = Controller::new(uav, algorithm, config.agent, &config.world, ros.i64("seed") as u64);
+    let controller = Controller::new(uav, algorithm, config.agent, &config.world, ros.i64("seed") as u64);
+    let options = ControllerOptions { lockstep, ..ControllerOptions::default() };
+    let mut protocol = ControllerProtocol::new(controller, space.clone(), n, options);
 
     let mut state_subs = Vec::new();
     for j in 0..n {
@@ -101,159 +127,107 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     )?;
     ros.log(LogLevel::Info, &format!("UAV {uav}, algorithm {algorithm}"));
 
-    let mut states: Vec<Option<UavStateMsg>> = vec![None; n];
-    let mut sim_now = 0.0;
-    let mut phase = Phase::Start;
-    let take_states = |ros: &RosNode, states: &mut Vec<Option<UavStateMsg>>| {
+    let take_states = |protocol: &mut ControllerProtocol| {
         let mut any = false;
         for (j, sub) in state_subs.iter().enumerate() {
             any |= ros.take_all(sub, &format!("state of UAV {j}"), |m| {
-                state_of_message(&grid, bubbles, &m)?;
-                states[j] = Some(m);
+                let update = state_update(&grid, &space, bubbles, &m)?;
+                if update.uav != j {
+                    return Err(format!("uav_id {} on the topic of UAV {j}", update.uav));
+                }
+                protocol.handle_state(update);
                 Ok(())
             });
         }
         any
     };
+    let mut in_flight = InFlight::None;
     loop {
-        let mut idle = !take_states(&ros, &mut states);
+        let mut idle = !take_states(&mut protocol);
         while let Ok(Some((c, _))) = clock_sub.take() {
-            sim_now = seconds(&c.clock);
+            idle = false;
+            protocol.handle_timeout(seconds(&c.clock));
         }
-        let others = |states: &[Option<UavStateMsg>]| -> Vec<OtherUav> {
-            states
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != uav)
-                .filter_map(|(j, m)| {
-                    let m = m.as_ref()?;
-                    Some(OtherUav {
-                        uav: j,
-                        waypoint: grid.cell_at(&point3(&m.waypoint))?,
-                        target: if m.moving { grid.cell_at(&point3(&m.target)) } else { None },
-                    })
-                })
-                .collect()
-        };
-        let send = |controller: &mut Controller, state: &UavState, t: f64, states: &[Option<UavStateMsg>]| {
-            let decision = controller.decide(t, state, &others(states));
-            let goal = Move_Goal { r#move: decision.mv.name().to_owned(), ..Default::default() };
-            (decision, client.send_goal(goal))
-        };
-        let mut next: Option<(UavState, f64)> = None;
-        match &phase {
-            Phase::Start | Phase::Retry { .. } => {
-                let ready = match &phase {
-                    Phase::Retry { at } => at.elapsed() > Duration::from_millis(100),
-                    _ => true,
-                };
-                // In lockstep the UAVs decide first in id order, each
-                // knowing the targets of those before it.
-                let my_turn = !lockstep
-                    || !matches!(phase, Phase::Start)
-                    || (0..uav).all(|j| states[j].as_ref().is_some_and(|m| m.moving))
-                        && states.iter().all(Option::is_some);
-                if let (true, true, Some(m)) = (ready, my_turn, &states[uav]) {
-                    if !m.moving {
-                        let state = state_of_message(&grid, bubbles, m).expect("checked on receipt");
-                        next = Some((state, seconds(&m.header.stamp).max(sim_now)));
-                    }
-                }
-            }
-            Phase::Sent { request, goal, decision, state_index, at } => match client
-                .receive_goal_response(*request)
-            {
-                Ok(Some(response)) if response.accepted => {
+        match &in_flight {
+            InFlight::None => {}
+            InFlight::Sent { request, goal, at } => match client.receive_goal_response(*request) {
+                Ok(Some(response)) => {
                     idle = false;
-                    let request =
-                        client.request_result(*goal).map_err(|e| anyhow!("requesting a result: {e:?}"))?;
-                    publish_telemetry(
-                        &telemetry_pub,
-                        &controller,
-                        uav,
-                        algorithm,
-                        decision,
-                        sim_now,
-                        *state_index,
-                    );
-                    phase = Phase::Running { request, at: Instant::now() };
+                    let goal = *goal;
+                    protocol.handle_goal_response(response.accepted);
+                    in_flight = if response.accepted {
+                        let request =
+                            client.request_result(goal).map_err(|e| anyhow!("requesting a result: {e:?}"))?;
+                        InFlight::Running { request }
+                    } else {
+                        InFlight::None
+                    };
                 }
-                Ok(Some(_)) => {
-                    // The action server logged why to /rosout; decide again.
-                    phase = Phase::Retry { at: Instant::now() };
-                    controller.abandon();
-                }
-                Ok(None) if at.elapsed() > Duration::from_secs(2) => {
-                    ros.log(LogLevel::Warn, "no answer to a move goal in 2 s; sending it again");
-                    phase = Phase::Retry { at: Instant::now() };
-                    controller.abandon();
+                Ok(None) if at.elapsed() > Duration::from_secs(5) => {
+                    // A transport failure (the goal or its answer lost), not a
+                    // timeout of the episode's simulated time.
+                    protocol.handle_goal_lost("no answer to a move goal in 5 s of wall time");
+                    in_flight = InFlight::None;
                 }
                 Ok(None) => {}
                 Err(e) => bail!("reading a goal response: {e:?}"),
             },
-            Phase::Running { request, at } => match client.receive_result(*request) {
+            InFlight::Running { request } => match client.receive_result(*request) {
                 Ok(Some((_status, result))) => {
                     idle = false;
+                    in_flight = InFlight::None;
+                    // The action server publishes another UAV's new target
+                    // before it releases the result that lets this one
+                    // decide: take what came in meanwhile.
+                    take_states(&mut protocol);
                     match state_of_message(&grid, bubbles, &result.state) {
-                        Ok(reached) => {
-                            controller.learn(result.reward, &reached);
-                            next = Some((reached, seconds(&result.state.header.stamp)));
-                        }
+                        Ok(reached) => protocol.handle_result(
+                            result.reward,
+                            reached,
+                            seconds(&result.state.header.stamp),
+                        ),
                         Err(why) => {
-                            ros.log(LogLevel::Warn, &format!("dropped a malformed move result: {why}"));
-                            phase = Phase::Retry { at: Instant::now() };
+                            protocol.handle_goal_lost(&format!("dropped a malformed move result: {why}"))
                         }
                     }
-                }
-                Ok(None) if at.elapsed() > Duration::from_secs(60) => {
-                    bail!("no result for a move in 60 s of wall time; is the action server running?")
                 }
                 Ok(None) => {}
                 Err(e) => bail!("reading a move result: {e:?}"),
             },
         }
-        if let Some((state, t)) = next {
-            // The action server publishes another UAV's new target before
-            // it releases the result that lets this one decide: take what
-            // came in meanwhile.
-            take_states(&ros, &mut states);
-            let (decision, sent) = send(&mut controller, &state, t, &states);
-            match sent {
-                Ok((request, goal)) => {
-                    phase = Phase::Sent {
-                        request,
-                        goal,
-                        decision,
-                        state_index: space.index(&state),
-                        at: Instant::now(),
+        while let Some(out) = protocol.poll_output() {
+            idle = false;
+            match out {
+                ControllerOutput::SendGoal { mv } => {
+                    let goal = Move_Goal { r#move: mv.name().to_owned(), ..Default::default() };
+                    let (request, goal) =
+                        client.send_goal(goal).map_err(|e| anyhow!("sending a move goal: {e:?}"))?;
+                    in_flight = InFlight::Sent { request, goal, at: Instant::now() };
+                }
+                ControllerOutput::Telemetry { t, decision, state_index } => {
+                    let msg = perpetua_graph::messages::telemetry_message(
+                        uav,
+                        algorithm,
+                        &decision,
+                        protocol.controller().telemetry(),
+                        t,
+                        state_index,
+                    );
+                    if let Err(e) = telemetry_pub.publish(msg) {
+                        ros.log(LogLevel::Warn, &format!("publishing telemetry failed: {e:?}"));
                     }
                 }
-                Err(e) => bail!("sending a move goal: {e:?}"),
+                ControllerOutput::Log { severity, message } => ros.log(
+                    match severity {
+                        Severity::Info => LogLevel::Info,
+                        Severity::Warn => LogLevel::Warn,
+                    },
+                    &message,
+                ),
             }
-            idle = false;
         }
         if idle {
             std::thread::sleep(Duration::from_micros(500));
         }
     }
-}
-
-fn publish_telemetry(
-    publisher: &ros2_client::Publisher<LearningTelemetry>,
-    controller: &Controller,
-    uav: usize,
-    algorithm: Algorithm,
-    decision: &Decision,
-    t: f64,
-    state_index: u64,
-) {
-    let msg = perpetua_graph::messages::telemetry_message(
-        uav,
-        algorithm,
-        decision,
-        controller.telemetry(),
-        t,
-        state_index,
-    );
-    let _ = publisher.publish(msg);
 }

@@ -7,8 +7,8 @@
 use std::net::Ipv4Addr;
 
 use anyhow::Context as _;
-use perpetua_agent::SourceCounts;
-use perpetua_engine::{EpisodeResult, EpisodeSpec, Sample, UavSample};
+use perpetua_agent::ActionSource;
+use perpetua_engine::{Config, DecisionRecord, EpisodeMetrics, EpisodeResult, EpisodeSpec};
 use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, RewardCollected, UavState as UavStateMsg};
 use perpetua_msgs::ros2::message_type_name;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
@@ -113,64 +113,62 @@ impl EpisodeWatcher {
         self.seen_telemetry.iter().map(Vec::len).collect()
     }
 
-    /// The episode's metrics, sampled every `period` from 0 to `duration`.
+    /// The episode's metrics, rebuilt with the in-process engine's own
+    /// code ([`EpisodeMetrics`]): the events seen are replayed in the order
+    /// of their stamps, tick by tick, and sampled at the end of each tick.
     /// Off-target pops and failed moves are not on any topic: they are 0.
-    pub fn result(&self, spec: EpisodeSpec, duration: f64, period: f64) -> EpisodeResult {
+    pub fn result(&self, config: &Config, spec: EpisodeSpec) -> EpisodeResult {
         let uavs = self.telemetry.len();
-        let mut times = Vec::new();
-        let mut k = 0u64;
-        while (k as f64) * period < duration - 1e-9 {
-            times.push(k as f64 * period);
-            k += 1;
+        // (stamp, order within a tick: collisions and pops before decisions, event)
+        let mut events: Vec<(f64, u8, usize, Event)> = Vec::new();
+        for u in 0..uavs {
+            for m in &self.seen_telemetry[u] {
+                let source = match m.source.as_str() {
+                    "random" => ActionSource::Random,
+                    "planner" => ActionSource::Planner,
+                    _ => ActionSource::Optimal,
+                };
+                let record = DecisionRecord {
+                    source,
+                    no_plan: m.no_plan,
+                    eps: m.eps,
+                    cumulative_reward: m.cumulative_reward,
+                    states_visited: m.states_visited as usize,
+                    decisions: m.decisions,
+                };
+                events.push((seconds(&m.header.stamp), 1, u, Event::Decision(record)));
+            }
+            for r in &self.seen_rewards[u] {
+                events.push((seconds(&r.header.stamp), 0, u, Event::Pop));
+            }
+            for &(t, c) in &self.seen_collisions[u] {
+                events.push((t, 0, u, Event::Collisions(c)));
+            }
         }
-        times.push(duration);
-        let samples = times
-            .iter()
-            .map(|&t| {
-                let upto = |stamp: f64| stamp <= t + 1e-6;
-                let per_uav: Vec<UavSample> = (0..uavs)
-                    .map(|u| {
-                        let seen: Vec<&LearningTelemetry> = self.seen_telemetry[u]
-                            .iter()
-                            .filter(|m| upto(seconds(&m.header.stamp)))
-                            .collect();
-                        let last = seen.iter().max_by_key(|m| m.decisions);
-                        let mut sources = SourceCounts::default();
-                        for m in &seen {
-                            match m.source.as_str() {
-                                "random" => sources.random += 1,
-                                "planner" => sources.planner += 1,
-                                _ => sources.optimal += 1,
-                            }
-                            sources.no_plan += u64::from(m.no_plan);
-                        }
-                        UavSample {
-                            cumulative_reward: last.map_or(0.0, |m| m.cumulative_reward),
-                            pops: self.seen_rewards[u]
-                                .iter()
-                                .filter(|r| upto(seconds(&r.header.stamp)))
-                                .count() as u32,
-                            states_visited: last.map_or(0, |m| m.states_visited as usize),
-                            eps: last.map_or(0.0, |m| m.eps),
-                            decisions: last.map_or(0, |m| m.decisions),
-                            sources,
-                        }
-                    })
-                    .collect();
-                let collisions: u64 = (0..uavs)
-                    .map(|u| {
-                        self.seen_collisions[u]
-                            .iter()
-                            .filter(|(s, _)| upto(*s))
-                            .map(|&(_, c)| u64::from(c))
-                            .max()
-                            .unwrap_or(0)
-                    })
-                    .sum::<u64>()
-                    / 2;
-                Sample { t, collisions, uavs: per_uav }
-            })
-            .collect();
-        EpisodeResult { spec, samples, off_target_pops: 0, failed_moves: 0 }
+        events.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut metrics = EpisodeMetrics::new(config, spec.algorithm, uavs);
+        let dt = config.physics.dt;
+        let ticks = (config.duration_s / dt).round() as u64;
+        let mut next = events.iter().peekable();
+        for k in 0..=ticks {
+            let t = k as f64 * dt;
+            while let Some((_, _, u, e)) = next.next_if(|e| e.0 <= t + dt / 4.0) {
+                match e {
+                    Event::Decision(d) => metrics.on_decision(*u, *d),
+                    Event::Pop => metrics.on_pop(*u),
+                    Event::Collisions(c) => metrics.on_collisions(*u, *c),
+                }
+            }
+            metrics.end_of_tick(t, k == ticks);
+        }
+        EpisodeResult { spec, samples: metrics.into_samples(), off_target_pops: 0, failed_moves: 0 }
     }
+}
+
+/// An event of the topics, for the metrics.
+#[derive(Debug, Clone, Copy)]
+enum Event {
+    Decision(DecisionRecord),
+    Pop,
+    Collisions(u32),
 }

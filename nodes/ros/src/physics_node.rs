@@ -7,13 +7,14 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context as _};
 use nalgebra::Point3;
 use perpetua_engine::seeds::splitmix64;
-use perpetua_msgs::geometry_msgs::msg::{PointStamped, Pose, PoseStamped, Quaternion};
+use perpetua_graph::messages::pose_message;
+use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
-use perpetua_physics::PhysicsSim;
+use perpetua_physics::{Pacing, PhysicsOutput, PhysicsProtocol, PhysicsSim};
 use ros2_client::log::LogLevel;
 use ros2_client::ParameterValue as P;
 
-use crate::graph::{header, latched_qos, point, point3, seconds, stream_qos, time, uav_topic};
+use crate::graph::{latched_qos, point3, seconds, stream_qos, time, uav_topic};
 use crate::runtime::{ParamSpec, RosNode};
 use crate::{config_params, load_config};
 
@@ -90,8 +91,17 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     if lockstep && external {
         bail!("parameters 'lockstep' and clock_source 'external' exclude each other: the clock comes from one place");
     }
-    let mut sim = PhysicsSim::new(config.physics, &starts, &seeds);
+    let rtf = ros.f64("real_time_factor");
+    let pacing = if lockstep {
+        Pacing::Lockstep
+    } else if external {
+        Pacing::ExternalClock
+    } else {
+        Pacing::RealTime { factor: rtf }
+    };
     let dt = config.physics.dt;
+    let sim = PhysicsSim::new(config.physics, &starts, &seeds);
+    let mut protocol = PhysicsProtocol::new(sim, pacing, ros.f64("duration_s"));
 
     // The node publishes /clock, or follows one published elsewhere.
     let clock_pub = if external { None } else { Some(ros.publisher::<Clock>("clock", &stream_qos(10))?) };
@@ -108,102 +118,100 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         &format!("{n} UAVs, dt {dt} s, clock {}", if external { "external" } else { "internal" }),
     );
 
-    let publish = |sim: &PhysicsSim| -> anyhow::Result<()> {
-        let t = sim.time();
-        for (uav, p) in sim.positions().iter().enumerate() {
-            let msg = PoseStamped {
-                header: header(t),
-                pose: Pose { position: point(p), orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 } },
-            };
-            pose_pubs[uav].publish(msg).map_err(|e| anyhow::anyhow!("publishing a pose: {e:?}"))?;
+    // Publishes what the protocol put out; true once the episode is over.
+    let publish = |protocol: &mut PhysicsProtocol| -> anyhow::Result<bool> {
+        while let Some(out) = protocol.poll_output() {
+            match out {
+                PhysicsOutput::Tick { t, .. } => {
+                    for (uav, p) in protocol.positions().iter().enumerate() {
+                        pose_pubs[uav]
+                            .publish(pose_message(p, t))
+                            .map_err(|e| anyhow::anyhow!("publishing a pose: {e:?}"))?;
+                    }
+                    if let Some(c) = &clock_pub {
+                        c.publish(Clock { clock: time(t) })
+                            .map_err(|e| anyhow::anyhow!("publishing /clock: {e:?}"))?;
+                    }
+                }
+                PhysicsOutput::Finished { t } => {
+                    ros.log(LogLevel::Info, &format!("episode over at t = {t:.2} s"));
+                    return Ok(true);
+                }
+            }
         }
-        if let Some(c) = &clock_pub {
-            c.publish(Clock { clock: time(t) }).map_err(|e| anyhow::anyhow!("publishing /clock: {e:?}"))?;
-        }
-        Ok(())
+        Ok(false)
     };
     // Give the others a moment to match before the first tick, so that the
     // t = 0 poses are not lost to discovery.
     std::thread::sleep(Duration::from_millis(500));
-    publish(&sim)?;
-
-    let duration = ros.f64("duration_s");
-    let mut paced_from = (Instant::now(), sim.tick(), ros.f64("real_time_factor"));
-    let mut external_target = 0.0;
+    let start = Instant::now();
+    let now = || start.elapsed().as_secs_f64();
+    protocol.start(now());
+    if publish(&mut protocol)? {
+        return Ok(());
+    }
     let mut last_publish = Instant::now();
-    let over = |sim: &PhysicsSim| duration > 0.0 && sim.time() + dt / 2.0 > duration;
     loop {
-        drain_setpoints(&ros, &setpoint_subs, &mut sim);
-        // Over once the next step would pass the duration; in lockstep only
-        // after the last tick was acknowledged (below), so that the
-        // decisions it brought are made.
-        if !lockstep && over(&sim) {
-            ros.log(LogLevel::Info, &format!("episode over at t = {:.2} s", sim.time()));
-            return Ok(());
+        let mut idle = true;
+        idle &= !drain_setpoints(&ros, &setpoint_subs, &mut protocol);
+        if let P::Double(rtf) = ros.param("real_time_factor") {
+            if let Err(e) = protocol.set_real_time_factor(now(), rtf) {
+                ros.log(LogLevel::Warn, &format!("parameter 'real_time_factor': {e}"));
+            }
         }
-        if lockstep {
-            // The action server acknowledges each tick once it has applied
-            // the laws and has the next goal of every UAV whose move ended.
-            let mut acked = false;
-            while let Ok(Some((a, _))) = ack_sub.take() {
-                acked |= (seconds(&a.clock) - sim.time()).abs() < dt / 4.0;
-            }
-            if !acked {
-                // A tick published before the action server matched is
-                // lost: publish it again until it is acknowledged.
-                if last_publish.elapsed() > Duration::from_millis(200) {
-                    publish(&sim)?;
-                    last_publish = Instant::now();
-                }
-                std::thread::sleep(Duration::from_micros(50));
-                continue;
-            }
+        while let Ok(Some((a, _))) = ack_sub.take() {
+            idle = false;
             // The setpoints of the goals that tick brought were sent before
             // its acknowledgement.
-            drain_setpoints(&ros, &setpoint_subs, &mut sim);
-        } else if let Some(sub) = &clock_sub {
+            drain_setpoints(&ros, &setpoint_subs, &mut protocol);
+            protocol.handle_tick_ack(seconds(&a.clock));
+        }
+        if let Some(sub) = &clock_sub {
             while let Ok(Some((c, _))) = sub.take() {
-                external_target = seconds(&c.clock);
-            }
-            if sim.time() + dt / 2.0 > external_target {
-                std::thread::sleep(Duration::from_micros(500));
-                continue;
-            }
-        } else {
-            let rtf = ros.f64("real_time_factor");
-            if rtf != paced_from.2 {
-                paced_from = (Instant::now(), sim.tick(), rtf);
-            }
-            if rtf > 0.0 {
-                let due = Duration::from_secs_f64((sim.tick() + 1 - paced_from.1) as f64 * dt / rtf);
-                let elapsed = paced_from.0.elapsed();
-                if elapsed < due {
-                    std::thread::sleep((due - elapsed).min(Duration::from_millis(5)));
-                    continue;
-                }
+                idle = false;
+                protocol.handle_clock(seconds(&c.clock));
             }
         }
-        if lockstep && over(&sim) {
-            ros.log(LogLevel::Info, &format!("episode over at t = {:.2} s", sim.time()));
+        if protocol.poll_timeout().is_some_and(|due| due <= now()) {
+            idle = false;
+            protocol.handle_timeout(now());
+        }
+        // A tick published before the action server matched is lost:
+        // publish it again until it is acknowledged.
+        if protocol.unacknowledged().is_some() && last_publish.elapsed() > Duration::from_millis(200) {
+            let t = protocol.time();
+            for (uav, p) in protocol.positions().iter().enumerate() {
+                pose_pubs[uav]
+                    .publish(pose_message(p, t))
+                    .map_err(|e| anyhow::anyhow!("publishing a pose: {e:?}"))?;
+            }
+            last_publish = Instant::now();
+        }
+        if publish(&mut protocol).context("publishing the tick")? {
             return Ok(());
         }
-        sim.step();
-        publish(&sim).context("publishing the tick")?;
-        last_publish = Instant::now();
+        if !idle {
+            last_publish = Instant::now();
+        }
+        if idle {
+            let wait = protocol.poll_timeout().map_or(0.0005, |due| (due - now()).clamp(0.0, 0.0005));
+            std::thread::sleep(Duration::from_secs_f64(wait));
+        }
     }
 }
 
 /// Applies every setpoint received; a malformed or non-finite one is
-/// dropped with a warning.
-fn drain_setpoints(ros: &RosNode, subs: &[ros2_client::Subscription<PointStamped>], sim: &mut PhysicsSim) {
+/// dropped with a warning. Returns whether any arrived.
+fn drain_setpoints(
+    ros: &RosNode,
+    subs: &[ros2_client::Subscription<PointStamped>],
+    protocol: &mut PhysicsProtocol,
+) -> bool {
+    let mut any = false;
     for (uav, sub) in subs.iter().enumerate() {
-        ros.take_all(sub, &format!("setpoint for UAV {uav}"), |sp| {
-            let p = point3(&sp.point);
-            if !p.iter().all(|v| v.is_finite()) {
-                return Err("not finite".into());
-            }
-            sim.set_setpoint(uav, p);
-            Ok(())
+        any |= ros.take_all(sub, &format!("setpoint for UAV {uav}"), |sp| {
+            protocol.handle_setpoint(uav, point3(&sp.point)).map_err(|e| e.to_string())
         });
     }
+    any
 }

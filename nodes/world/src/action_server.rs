@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::config::{MoveParams, WorldConfig, TIME_EPSILON};
 use crate::grid::{Cell, Move};
 use crate::laws::{LawsOutcome, World};
-use crate::state::{Direction, UavState};
+use crate::state::{Direction, StateSpace, UavState};
 
 /// What a move goal asks for: one of the six moves, or a way-point.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -183,28 +183,53 @@ impl ActionServer {
 
     /// The state of `uav` at `t` (SPEC section 3).
     pub fn state_of(&self, uav: usize, t: f64, positions: &[Point3<f64>]) -> UavState {
-        let grid = &self.world.config().grid;
-        let me = grid.nearest_cell(&positions[uav]);
-        // The nearest horizontally adjacent other UAV, lowest id on ties.
-        let mut best: Option<(f64, Direction)> = None;
-        for (other, p) in positions.iter().enumerate() {
+        let cells = self.cells(positions);
+        UavState {
+            waypoint: cells[uav],
+            time_rewards: (0..self.world.bubbles().len()).map(|i| self.world.time_reward(i, t)).collect(),
+            direction: self.direction(uav, positions, &cells),
+        }
+    }
+
+    /// The way-point of each UAV at `positions`.
+    pub fn cells(&self, positions: &[Point3<f64>]) -> Vec<Cell> {
+        positions.iter().map(|p| self.world.config().grid.nearest_cell(p)).collect()
+    }
+
+    /// The dense index of [`ActionServer::state_of`] in `space` for a UAV
+    /// at way-point `cell` whose direction field is `direction`
+    /// ([`ActionServer::direction`]), without building the state.
+    pub fn state_index(&self, space: &StateSpace, t: f64, cell: Cell, direction: Direction) -> u64 {
+        let time_rewards = (0..self.world.bubbles().len()).map(|i| self.world.time_reward(i, t));
+        space.index_of(cell, time_rewards, direction)
+    }
+
+    /// The direction of the nearest horizontally adjacent other UAV (lowest
+    /// id on ties). Distances are measured only when two are adjacent.
+    pub fn direction(&self, uav: usize, positions: &[Point3<f64>], cells: &[Cell]) -> Direction {
+        let me = cells[uav];
+        // (the other UAV, its direction, its distance once measured)
+        let mut best: Option<(usize, Direction, Option<f64>)> = None;
+        for (other, &cell) in cells.iter().enumerate() {
             if other == uav {
                 continue;
             }
-            let direction = Direction::between(me, grid.nearest_cell(p));
+            let direction = Direction::between(me, cell);
             if direction == Direction::None {
                 continue;
             }
-            let d = (p - positions[uav]).norm();
-            if best.is_none_or(|(bd, _)| d < bd) {
-                best = Some((d, direction));
+            match &mut best {
+                None => best = Some((other, direction, None)),
+                Some((b, bdir, bd)) => {
+                    let best_d = *bd.get_or_insert_with(|| (positions[*b] - positions[uav]).norm());
+                    let d = (positions[other] - positions[uav]).norm();
+                    if d < best_d {
+                        (*b, *bdir, *bd) = (other, direction, Some(d));
+                    }
+                }
             }
         }
-        UavState {
-            waypoint: me,
-            time_rewards: (0..self.world.bubbles().len()).map(|i| self.world.time_reward(i, t)).collect(),
-            direction: best.map_or(Direction::None, |(_, d)| d),
-        }
+        best.map_or(Direction::None, |(_, d, _)| d)
     }
 
     /// What `uav`'s planner knows of every other UAV.

@@ -151,6 +151,25 @@ impl Grid {
         )
     }
 
+    /// [`Grid::nearest_cell`], checked first against the cell of the last
+    /// position (`previous`): a UAV stays in its cell for many ticks, and
+    /// the check needs no rounding.
+    pub fn nearest_cell_from(&self, p: &Point3<f64>, previous: Cell) -> Cell {
+        // Inside the previous cell's box shrunk by a margin far above the
+        // rounding error of nearest_cell's arithmetic: the same cell.
+        let half = self.spacing * (0.5 - 1e-9);
+        let within = |v: f64, o: f64, k: i32| (v - (o + self.spacing * f64::from(k))).abs() < half;
+        if self.contains(previous)
+            && within(p.x, self.origin[0], previous.ix)
+            && within(p.y, self.origin[1], previous.iy)
+            && within(p.z, self.origin[2], previous.iz)
+        {
+            previous
+        } else {
+            self.nearest_cell(p)
+        }
+    }
+
     /// The way-point exactly at `p` (within 1e-6 of a grid spacing), if any.
     pub fn cell_at(&self, p: &Point3<f64>) -> Option<Cell> {
         if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
@@ -225,5 +244,16 @@ mod tests {
             assert_eq!(Move::ALL[m.index()], m);
         }
         assert_eq!(Move::from_name("move_sideways"), None);
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_cell_checked_against_the_last_one_is_the_nearest_cell(
+            x in -4.0f64..2.0, y in -2.0f64..4.0, z in 0.0f64..6.0, ix in -1i32..3, iy in -1i32..3, iz in -1i32..3,
+        ) {
+            let g = Grid { origin: [-2.0, 0.0, 2.0], size: [2, 2, 2], spacing: 1.0 };
+            let p = Point3::new(x, y, z);
+            proptest::prop_assert_eq!(g.nearest_cell_from(&p, Cell::new(ix, iy, iz)), g.nearest_cell(&p));
+        }
     }
 }

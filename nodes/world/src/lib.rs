@@ -8,6 +8,7 @@ pub mod action_server;
 pub mod config;
 pub mod grid;
 pub mod laws;
+pub mod protocol;
 pub mod proximity;
 pub mod state;
 pub mod testing;
@@ -16,5 +17,9 @@ pub use action_server::{ActionServer, ActiveMove, MoveEnd, MoveGoal, MoveRejecti
 pub use config::{BubbleSpec, MoveParams, WorldConfig};
 pub use grid::{Cell, Grid, Move};
 pub use laws::{Bubble, LawsOutcome, Pop, World};
+pub use protocol::{
+    ActionServerProtocol, CancelAnswer, CancelCode, CancelTarget, GoalId, GoalRecord, GoalResult, GoalStatus,
+    GoalVerdict, ResultAnswer, ServerOptions, ServerOutput, Severity, StateUpdate,
+};
 pub use proximity::ProximityIndex;
 pub use state::{Direction, StateSpace, TimeReward, UavState};

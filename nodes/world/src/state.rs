@@ -144,8 +144,33 @@ impl StateSpace {
     /// The dense index of a state of this space.
     pub fn index(&self, s: &UavState) -> u64 {
         debug_assert_eq!(s.time_rewards.len(), self.bubbles as usize);
-        let tcode = s.time_rewards.iter().fold(0u64, |acc, t| acc * 3 + t.code());
-        (self.grid.cell_index(s.waypoint) * self.pow3 + tcode) * 5 + u64::from(s.direction.value())
+        self.index_of(s.waypoint, s.time_rewards.iter().copied(), s.direction)
+    }
+
+    /// The dense index of the state made of these fields (one time_reward
+    /// per bubble, in registry order).
+    pub fn index_of(
+        &self,
+        waypoint: Cell,
+        time_rewards: impl Iterator<Item = TimeReward>,
+        direction: Direction,
+    ) -> u64 {
+        self.index_of_code(waypoint, Self::time_code(time_rewards), direction)
+    }
+
+    /// The time_rewards' part of the dense index (shared by every UAV at one time).
+    pub fn time_code(time_rewards: impl Iterator<Item = TimeReward>) -> u64 {
+        time_rewards.fold(0u64, |acc, t| acc * 3 + t.code())
+    }
+
+    /// The dense index from the way-point, [`StateSpace::time_code`] and the direction.
+    pub fn index_of_code(&self, waypoint: Cell, time_code: u64, direction: Direction) -> u64 {
+        (self.grid.cell_index(waypoint) * self.pow3 + time_code) * 5 + u64::from(direction.value())
+    }
+
+    /// The way-point of a dense index.
+    pub fn waypoint(&self, index: u64) -> Cell {
+        self.grid.cell_of_index(index / 5 / self.pow3)
     }
 
     /// The state of a dense index (inverse of [`StateSpace::index`]).

@@ -59,12 +59,12 @@ fn both_uavs_move_learn_and_collect() {
 fn a_uav_starting_on_a_bubble_pops_it_at_t0_as_its_first_moves_reward() {
     let mut engine = Engine::new(&short(30.0), spec(Algorithm::Q, (0, 0, 0), (1, 1, 1)));
     engine.step(&mut NoObserver);
-    assert_eq!(engine.server().pops(), &[1, 0]);
+    assert_eq!(engine.server().core().pops(), &[1, 0]);
     assert_eq!(engine.sample().uavs[0].cumulative_reward, 0.0, "not credited before the move ends");
-    while engine.controllers()[0].telemetry().moves_finished == 0 {
+    while engine.controller(0).telemetry().moves_finished == 0 {
         engine.step(&mut NoObserver);
     }
-    assert!(engine.controllers()[0].telemetry().cumulative_reward >= 1.0);
+    assert!(engine.controller(0).telemetry().cumulative_reward >= 1.0);
 }
 
 #[test]
@@ -73,7 +73,8 @@ fn rewards_of_moves_still_running_at_the_end_are_pops_but_not_learned() {
     while !engine.finished() {
         engine.step(&mut NoObserver);
     }
-    for (c, &pops) in engine.controllers().iter().zip(engine.server().pops()) {
+    for (u, &pops) in engine.server().core().pops().iter().enumerate() {
+        let c = engine.controller(u);
         let learned = c.telemetry().rewards;
         assert!(learned <= u64::from(pops));
         assert!(u64::from(pops) - learned <= 1, "at most the running move's pop is unlearned");

@@ -1,0 +1,318 @@
+//! The UAV controller node's protocol as a value (sans-IO, in the style of
+//! quinn-proto): when to decide, the goal's phases (sent, accepted,
+//! refused, ended), retries, and the first-turn order of lockstep.
+//!
+//! Inputs come in through `handle_*` with simulated time; goals to send
+//! and telemetry to publish come out of [`ControllerProtocol::poll_output`];
+//! [`ControllerProtocol::poll_timeout`] says at what simulated time a
+//! retry is due. Nothing here sleeps, reads a clock or does I/O.
+
+use std::collections::VecDeque;
+
+use perpetua_world::{Move, OtherUav, Severity, StateSpace, StateUpdate, UavState};
+
+use crate::controller::{Controller, Decision};
+
+/// What the controller sends, publishes or logs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControllerOutput {
+    /// Send this move as the goal of the UAV's move action.
+    SendGoal {
+        /// The move.
+        mv: Move,
+    },
+    /// A decision's goal was accepted: publish its telemetry
+    /// ([`Controller::telemetry`] holds the counters).
+    Telemetry {
+        /// Simulated time of the decision, s.
+        t: f64,
+        /// The decision.
+        decision: Decision,
+        /// The dense index of the state it was made in.
+        state_index: u64,
+    },
+    /// Log this.
+    Log {
+        /// How severe.
+        severity: Severity,
+        /// What happened.
+        message: String,
+    },
+}
+
+/// How the controller takes its turns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerOptions {
+    /// Decide first only once every lower-numbered UAV is moving and every
+    /// UAV's state is known, as the in-process engine does.
+    pub lockstep: bool,
+    /// After a refused or lost goal, decide again this much later, simulated
+    /// s (in lockstep at once: simulated time waits for the goal).
+    pub retry_delay_s: f64,
+}
+
+impl Default for ControllerOptions {
+    fn default() -> Self {
+        Self { lockstep: false, retry_delay_s: 0.1 }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// Waiting for this UAV's state (and, in lockstep, its turn) before
+    /// the first decision.
+    Start,
+    /// The goal of `decision` was sent; waiting for it to be accepted.
+    Sent { decision: Decision, state_index: u64, t: f64 },
+    /// Accepted; waiting for its result.
+    Running,
+    /// Refused or lost: decide again at simulated time `at`.
+    Retry { at: f64 },
+}
+
+/// A UAV controller's logic: its agent, what it knows of every UAV's
+/// state, and where its goal is.
+#[derive(Debug, Clone)]
+pub struct ControllerProtocol {
+    controller: Controller,
+    space: StateSpace,
+    options: ControllerOptions,
+    /// The latest state of every UAV, this one included.
+    states: Vec<Option<StateUpdate>>,
+    now: f64,
+    phase: Phase,
+    outputs: VecDeque<ControllerOutput>,
+}
+
+impl ControllerProtocol {
+    /// A controller of `controller`'s UAV among `uavs`, before any state.
+    pub fn new(controller: Controller, space: StateSpace, uavs: usize, options: ControllerOptions) -> Self {
+        Self {
+            controller,
+            space,
+            options,
+            states: vec![None; uavs],
+            now: 0.0,
+            phase: Phase::Start,
+            outputs: VecDeque::new(),
+        }
+    }
+
+    /// The agent.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// This controller's UAV.
+    pub fn uav(&self) -> usize {
+        self.controller.uav()
+    }
+
+    /// Whether a goal has been sent and not yet answered.
+    pub fn goal_in_flight(&self) -> bool {
+        matches!(self.phase, Phase::Sent { .. })
+    }
+
+    /// Whether the goal was accepted and its result is awaited.
+    pub fn awaiting_result(&self) -> bool {
+        self.phase == Phase::Running
+    }
+
+    /// What to send, publish or log next.
+    pub fn poll_output(&mut self) -> Option<ControllerOutput> {
+        self.outputs.pop_front()
+    }
+
+    /// The simulated time at which a retry is due.
+    pub fn poll_timeout(&self) -> Option<f64> {
+        match self.phase {
+            Phase::Retry { at } => Some(at),
+            _ => None,
+        }
+    }
+
+    /// Simulated time has reached `t` (the clock, or a driver's timer).
+    pub fn handle_timeout(&mut self, t: f64) {
+        self.now = self.now.max(t);
+        self.try_decide();
+    }
+
+    /// A UAV's state (from its state topic).
+    pub fn handle_state(&mut self, update: StateUpdate) {
+        if let Some(slot) = self.states.get_mut(update.uav) {
+            *slot = Some(update);
+            self.now = self.now.max(update.t);
+            self.try_decide();
+        }
+    }
+
+    /// The answer to the goal sent.
+    pub fn handle_goal_response(&mut self, accepted: bool) {
+        let Phase::Sent { decision, state_index, t } = self.phase else { return };
+        if accepted {
+            self.outputs.push_back(ControllerOutput::Telemetry { t, decision, state_index });
+            self.phase = Phase::Running;
+        } else {
+            // The action server logged why; decide again a little later.
+            self.controller.abandon();
+            self.phase = Phase::Retry { at: self.retry_at() };
+            self.try_decide();
+        }
+    }
+
+    /// The goal or its result was lost (`why`): decide again a little later.
+    pub fn handle_goal_lost(&mut self, why: &str) {
+        if matches!(self.phase, Phase::Sent { .. }) {
+            self.controller.abandon();
+        }
+        if matches!(self.phase, Phase::Sent { .. } | Phase::Running) {
+            self.outputs.push_back(ControllerOutput::Log {
+                severity: Severity::Warn,
+                message: format!("{why}; deciding again"),
+            });
+            self.phase = Phase::Retry { at: self.retry_at() };
+            self.try_decide();
+        }
+    }
+
+    /// The result of the running goal: the reward credited during the move
+    /// and the state reached at simulated time `t`. The controller learns
+    /// and decides its next move at once.
+    pub fn handle_result(&mut self, reward: u32, reached: UavState, t: f64) {
+        if self.phase != Phase::Running {
+            return;
+        }
+        self.now = self.now.max(t);
+        self.controller.learn(reward, &reached);
+        self.decide(reached, t);
+    }
+
+    fn retry_at(&self) -> f64 {
+        if self.options.lockstep {
+            self.now
+        } else {
+            self.now + self.options.retry_delay_s
+        }
+    }
+
+    fn try_decide(&mut self) {
+        let ready = match self.phase {
+            Phase::Start => !self.options.lockstep || self.my_first_turn(),
+            Phase::Retry { at } => self.now + 1e-9 >= at,
+            Phase::Sent { .. } | Phase::Running => false,
+        };
+        let Some(own) = self.states[self.uav()].filter(|s| ready && s.target.is_none()) else { return };
+        let state = self.space.state(own.state_index);
+        self.decide(state, own.t.max(self.now));
+    }
+
+    /// In lockstep the UAVs decide first in id order, each knowing the
+    /// targets of those before it.
+    fn my_first_turn(&self) -> bool {
+        self.states.iter().all(Option::is_some)
+            && self.states[..self.uav()].iter().all(|s| s.is_some_and(|s| s.target.is_some()))
+    }
+
+    fn decide(&mut self, state: UavState, t: f64) {
+        let uav = self.uav();
+        let others: Vec<OtherUav> = self
+            .states
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != uav)
+            .filter_map(|(j, s)| s.map(|s| OtherUav { uav: j, waypoint: s.waypoint, target: s.target }))
+            .collect();
+        let decision = self.controller.decide(t, &state, &others);
+        let state_index = self.space.index(&state);
+        self.outputs.push_back(ControllerOutput::SendGoal { mv: decision.mv });
+        self.phase = Phase::Sent { decision, state_index, t };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::{AgentParams, Algorithm};
+    use perpetua_world::testing::thesis_world;
+    use perpetua_world::{Cell, Direction, TimeReward};
+
+    fn protocol(uav: usize, lockstep: bool) -> ControllerProtocol {
+        let world = thesis_world();
+        let space = StateSpace::new(&world.grid, 3).unwrap();
+        let c = Controller::new(uav, Algorithm::QHtn, AgentParams::thesis(), &world, 5);
+        ControllerProtocol::new(c, space, 2, ControllerOptions { lockstep, ..ControllerOptions::default() })
+    }
+
+    fn update(uav: usize, cell: Cell, t: f64, target: Option<Cell>) -> StateUpdate {
+        let space = StateSpace::new(&thesis_world().grid, 3).unwrap();
+        let state = UavState {
+            waypoint: cell,
+            time_rewards: vec![TimeReward::Available; 3],
+            direction: Direction::None,
+        };
+        StateUpdate { uav, t, waypoint: cell, state_index: space.index(&state), target }
+    }
+
+    fn outputs(c: &mut ControllerProtocol) -> Vec<ControllerOutput> {
+        std::iter::from_fn(|| c.poll_output()).collect()
+    }
+
+    #[test]
+    fn in_lockstep_uav_1_decides_first_only_once_uav_0_is_moving() {
+        let mut c = protocol(1, true);
+        c.handle_state(update(1, Cell::new(1, 1, 1), 0.0, None));
+        c.handle_state(update(0, Cell::new(0, 1, 0), 0.0, None));
+        assert!(outputs(&mut c).is_empty(), "UAV 0 has not moved yet");
+        c.handle_state(update(0, Cell::new(0, 1, 0), 0.0, Some(Cell::new(0, 0, 0))));
+        assert!(matches!(outputs(&mut c)[..], [ControllerOutput::SendGoal { .. }]));
+        assert!(c.goal_in_flight());
+    }
+
+    #[test]
+    fn telemetry_comes_with_acceptance_and_a_refusal_leaves_no_trace() {
+        let mut a = protocol(0, false);
+        let mut b = protocol(0, false);
+        for c in [&mut a, &mut b] {
+            c.handle_state(update(0, Cell::new(0, 1, 0), 0.0, None));
+            c.handle_state(update(1, Cell::new(1, 1, 1), 0.0, None));
+        }
+        let first = outputs(&mut a);
+        assert!(matches!(first[..], [ControllerOutput::SendGoal { .. }]));
+        // Refused: retried after the delay in simulated time, with the same draws.
+        a.handle_goal_response(false);
+        assert_eq!(a.poll_timeout(), Some(0.1));
+        a.handle_timeout(0.05);
+        assert!(outputs(&mut a).is_empty());
+        a.handle_timeout(0.1);
+        let retried = outputs(&mut a);
+        assert_eq!(retried, first, "the refused decision's draws are made again");
+        assert_eq!(a.controller().telemetry().decisions, 1);
+        a.handle_goal_response(true);
+        assert!(matches!(outputs(&mut a)[..], [ControllerOutput::Telemetry { .. }]));
+        assert!(a.awaiting_result());
+        // A result: learn and decide again at once.
+        let reached = UavState {
+            waypoint: Cell::new(0, 0, 0),
+            time_rewards: vec![TimeReward::Available; 3],
+            direction: Direction::None,
+        };
+        a.handle_result(1, reached, 2.2);
+        assert!(matches!(outputs(&mut a)[..], [ControllerOutput::SendGoal { .. }]));
+        assert_eq!(a.controller().telemetry().rewards, 1);
+        // The controller that was never refused made the same first decision.
+        assert_eq!(outputs(&mut b), first);
+    }
+
+    #[test]
+    fn a_lost_goal_is_decided_again() {
+        let mut c = protocol(0, true);
+        c.handle_state(update(0, Cell::new(0, 1, 0), 0.0, None));
+        c.handle_state(update(1, Cell::new(1, 1, 1), 0.0, None));
+        outputs(&mut c);
+        c.handle_goal_lost("no answer");
+        let out = outputs(&mut c);
+        assert!(matches!(&out[0], ControllerOutput::Log { message, .. } if message.contains("no answer")));
+        // In lockstep at once: simulated time waits for the goal.
+        assert!(matches!(out[1], ControllerOutput::SendGoal { .. }));
+    }
+}

@@ -1,0 +1,858 @@
+//! The action server node's protocol as a value (sans-IO, in the style of
+//! quinn-proto): tick assembly from the UAVs' poses, the laws, the goal
+//! table of each UAV's move action (goal, feedback, result, cancel by id,
+//! by time or all), the bubble services, when each latched topic is due,
+//! and the lockstep acknowledgements.
+//!
+//! Inputs come in through `handle_*`, stamped with the simulated time of
+//! the poses; what to publish, send or answer comes out of
+//! [`ActionServerProtocol::poll_output`] (drain it after every `handle_*`
+//! call), with the messages' contents read from the accessors. Requests
+//! that are answered at once (a goal, a cancel, a service call) are
+//! answered by the `handle_*` call's return value. Every timeout is in
+//! simulated time; nothing here sleeps, reads a clock or does I/O.
+
+use std::collections::VecDeque;
+
+use nalgebra::Point3;
+
+use crate::action_server::{ActionServer, MoveEnd, MoveGoal, MoveResult};
+use crate::config::{MoveParams, WorldConfig};
+use crate::grid::{Cell, Move};
+use crate::laws::Pop;
+use crate::state::{Direction, StateSpace, UavState};
+
+/// A goal's id: the UUID of ROS 2's action protocol.
+pub type GoalId = [u8; 16];
+
+/// A goal's status, with the values of action_msgs/msg/GoalStatus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(i8)]
+pub enum GoalStatus {
+    /// Not a goal this server knows.
+    Unknown = 0,
+    /// Accepted, not executing yet (not used: goals execute at once).
+    Accepted = 1,
+    /// Executing.
+    Executing = 2,
+    /// Being canceled (not used: a cancel ends the goal at once).
+    Canceling = 3,
+    /// Reached its way-point.
+    Succeeded = 4,
+    /// Canceled by a client.
+    Canceled = 5,
+    /// Ended without reaching its way-point (timed out).
+    Aborted = 6,
+}
+
+/// Log severity of a message the protocol asks its node to log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// Information.
+    Info,
+    /// Something went wrong, the node goes on.
+    Warn,
+}
+
+/// How a goal ended: the move's result and where and when it ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalResult {
+    /// The move's result (reward, state reached, message).
+    pub result: MoveResult,
+    /// Simulated time of the end, s.
+    pub t: f64,
+    /// The UAV's measured position then.
+    pub position: Point3<f64>,
+    /// The dense index of the state reached.
+    pub state_index: u64,
+}
+
+/// One goal of a UAV's move action.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalRecord {
+    /// Its id.
+    pub id: GoalId,
+    /// When it was accepted, simulated ns.
+    pub accepted_ns: i64,
+    /// Its status.
+    pub status: GoalStatus,
+    /// Its result, once it ended.
+    pub result: Option<GoalResult>,
+}
+
+/// The answer to a goal request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GoalVerdict {
+    /// Whether the goal was accepted (the reason of a refusal is logged).
+    pub accepted: bool,
+    /// The time of the answer, simulated ns.
+    pub stamp_ns: i64,
+}
+
+/// The answer to a result request.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ResultAnswer<'a> {
+    /// The goal is executing: its result comes with [`ServerOutput::GoalEnded`].
+    Pending,
+    /// The goal ended.
+    Ended(&'a GoalRecord),
+    /// No such goal.
+    Unknown,
+}
+
+/// What a cancel request names, as the ROS 2 action protocol reads it: a
+/// goal id (none: every goal) and a time (none: whenever accepted).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CancelTarget {
+    /// The goal named, if any.
+    pub goal_id: Option<GoalId>,
+    /// Goals accepted at or before this simulated time (ns), if given.
+    pub accepted_up_to_ns: Option<i64>,
+}
+
+impl CancelTarget {
+    /// From the request's fields: an all-zero id and a zero time name nothing.
+    pub fn from_request(goal_id: GoalId, stamp_ns: i64) -> Self {
+        Self {
+            goal_id: Some(goal_id).filter(|id| *id != [0; 16]),
+            accepted_up_to_ns: Some(stamp_ns).filter(|&t| t != 0),
+        }
+    }
+
+    /// Whether the request cancels goal `id` accepted at `accepted_ns`:
+    /// neither named cancels all; an id cancels that goal; a time cancels
+    /// the goals accepted at or before it; both, either.
+    pub fn cancels(&self, id: GoalId, accepted_ns: i64) -> bool {
+        match (self.goal_id, self.accepted_up_to_ns) {
+            (None, None) => true,
+            (named, up_to) => named == Some(id) || up_to.is_some_and(|t| accepted_ns <= t),
+        }
+    }
+}
+
+/// The return code of a cancel, as action_msgs/srv/CancelGoal has it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CancelCode {
+    /// The goals listed are canceling.
+    None,
+    /// Nothing to cancel.
+    Rejected,
+    /// The goal named was never seen.
+    UnknownGoal,
+    /// The goal named has already ended.
+    GoalTerminated,
+}
+
+/// The answer to a cancel request.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CancelAnswer {
+    /// The return code.
+    pub code: CancelCode,
+    /// The goals canceled: id and acceptance time (ns).
+    pub canceling: Vec<(GoalId, i64)>,
+}
+
+/// A UAV's state as its state topic carries it, and as a controller needs
+/// it: the way-point, the 7-field state's dense index and the move target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateUpdate {
+    /// The UAV.
+    pub uav: usize,
+    /// Simulated time, s.
+    pub t: f64,
+    /// Its way-point.
+    pub waypoint: Cell,
+    /// The dense index of its state.
+    pub state_index: u64,
+    /// Its move target, while a move executes.
+    pub target: Option<Cell>,
+}
+
+/// What the action server publishes, sends or logs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ServerOutput {
+    /// Send a UAV's new position setpoint (to the physics).
+    Setpoint {
+        /// The UAV.
+        uav: usize,
+        /// Where to fly.
+        position: Point3<f64>,
+    },
+    /// A UAV's state is due (it changed, or the state period passed):
+    /// [`ActionServerProtocol::state_update`] and
+    /// [`ActionServerProtocol::state_report`] give its contents.
+    State {
+        /// The UAV.
+        uav: usize,
+    },
+    /// A reward event: a bubble popped by a UAV.
+    Reward {
+        /// The pop.
+        pop: Pop,
+        /// The UAV's pops so far, this one included.
+        total: u32,
+    },
+    /// The bubbles are due (they changed, or a second passed).
+    Bubbles,
+    /// The markers are due (every 0.1 s).
+    Markers,
+    /// Feedback on a running goal: [`ActionServer::feedback`] gives it.
+    Feedback {
+        /// The UAV.
+        uav: usize,
+        /// The goal.
+        goal: GoalId,
+    },
+    /// A goal ended: answer its waiting result requests with
+    /// [`ActionServerProtocol::goal`].
+    GoalEnded {
+        /// The UAV.
+        uav: usize,
+        /// The goal.
+        goal: GoalId,
+    },
+    /// A UAV's goal statuses changed: [`ActionServerProtocol::goal_statuses`].
+    Statuses {
+        /// The UAV.
+        uav: usize,
+    },
+    /// Lockstep: acknowledge the tick at simulated time `t`.
+    TickAck {
+        /// The tick's time, s.
+        t: f64,
+    },
+    /// Log this.
+    Log {
+        /// How severe.
+        severity: Severity,
+        /// What happened.
+        message: String,
+    },
+}
+
+/// The publication periods and the lockstep switch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServerOptions {
+    /// Publish each UAV's state at least this often, simulated s.
+    pub state_period_s: f64,
+    /// Acknowledge each tick once the laws ran and every UAV whose move
+    /// ended has its next goal (UAV 1's result released only after UAV 0
+    /// has its next goal).
+    pub lockstep: bool,
+}
+
+/// The default of the action server's `state_period_s`, simulated s.
+pub const STATE_PERIOD_S: f64 = 0.1;
+
+impl Default for ServerOptions {
+    fn default() -> Self {
+        Self { state_period_s: STATE_PERIOD_S, lockstep: false }
+    }
+}
+
+/// How many ended goals each UAV remembers for late result requests.
+const ENDED_GOALS_KEPT: usize = 16;
+
+/// What is compared to decide whether a UAV's state changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct StateKey {
+    index: u64,
+    target: Option<Cell>,
+    collisions: u32,
+}
+
+/// The action server's logic.
+#[derive(Debug, Clone)]
+pub struct ActionServerProtocol {
+    core: ActionServer,
+    space: StateSpace,
+    options: ServerOptions,
+    /// The latest pose of each UAV: (stamp, position).
+    latest: Vec<Option<(f64, Point3<f64>)>>,
+    /// The positions of the current tick.
+    positions: Vec<Point3<f64>>,
+    /// The way-points of the current tick.
+    cells: Vec<Cell>,
+    /// The direction field of each UAV's state at the current tick.
+    directions: Vec<Direction>,
+    /// The current tick's time; below 0 before the first.
+    now: f64,
+    /// Each UAV's executing goal.
+    goals: Vec<Option<GoalRecord>>,
+    /// Each UAV's last ended goals.
+    ended: Vec<VecDeque<GoalRecord>>,
+    /// Where the scan of the current tick's ended moves goes on.
+    scan_from: Option<usize>,
+    /// Lockstep: the tick waiting for its acknowledgement.
+    pending_ack: Option<f64>,
+    /// Lockstep: the last tick acknowledged.
+    acked: Option<f64>,
+    last_states: Vec<Option<(f64, StateKey)>>,
+    next_bubbles: f64,
+    next_markers: f64,
+    bubbles_dirty: bool,
+    outputs: VecDeque<ServerOutput>,
+}
+
+impl ActionServerProtocol {
+    /// A fresh world for `uavs` UAVs, before the first tick.
+    pub fn new(config: &WorldConfig, moves: MoveParams, uavs: usize, options: ServerOptions) -> Self {
+        Self {
+            core: ActionServer::new(config, moves, uavs),
+            space: StateSpace::new(&config.grid, config.bubbles.len())
+                .expect("state space checked by the config loader"),
+            options,
+            latest: vec![None; uavs],
+            positions: vec![Point3::origin(); uavs],
+            cells: vec![Cell::new(-1, -1, -1); uavs],
+            directions: vec![Direction::None; uavs],
+            now: -1.0,
+            goals: vec![None; uavs],
+            ended: vec![VecDeque::new(); uavs],
+            scan_from: None,
+            pending_ack: None,
+            acked: None,
+            last_states: vec![None; uavs],
+            next_bubbles: 0.0,
+            next_markers: 0.0,
+            bubbles_dirty: true,
+            outputs: VecDeque::new(),
+        }
+    }
+
+    /// The laws, moves and credits.
+    pub fn core(&self) -> &ActionServer {
+        &self.core
+    }
+
+    /// The numbering of states.
+    pub fn space(&self) -> &StateSpace {
+        &self.space
+    }
+
+    /// The current tick's simulated time (below 0 before the first).
+    pub fn now(&self) -> f64 {
+        self.now
+    }
+
+    /// The current tick's positions.
+    pub fn positions(&self) -> &[Point3<f64>] {
+        &self.positions
+    }
+
+    /// Number of UAVs.
+    pub fn uav_count(&self) -> usize {
+        self.goals.len()
+    }
+
+    /// Lockstep: the tick waiting for the next goals before it is
+    /// acknowledged, and the first UAV still owing its goal.
+    pub fn waiting_for_goals(&self) -> Option<(f64, usize)> {
+        let t = self.pending_ack?;
+        let uav = match self.scan_from {
+            Some(from) => from - 1,
+            None => (0..self.uav_count()).find(|&u| self.core.active_move(u).is_none())?,
+        };
+        Some((t, uav))
+    }
+
+    /// UAV `uav`'s state now, as a controller needs it.
+    pub fn state_update(&self, uav: usize) -> StateUpdate {
+        let index = self.core.state_index(&self.space, self.now, self.cells[uav], self.directions[uav]);
+        StateUpdate {
+            uav,
+            t: self.now,
+            waypoint: self.space.waypoint(index),
+            state_index: index,
+            target: self.core.active_move(uav).map(|m| m.target),
+        }
+    }
+
+    /// UAV `uav`'s whole state now, for its state message: the 7 fields,
+    /// the measured position and the collisions it took part in.
+    pub fn state_report(&self, uav: usize) -> (UavState, Point3<f64>, u32) {
+        let state = self.core.state_of(uav, self.now, &self.positions);
+        (state, self.positions[uav], self.core.world().uav_collisions()[uav])
+    }
+
+    /// A goal of `uav`, executing or among the last ended.
+    pub fn goal(&self, uav: usize, id: GoalId) -> Option<&GoalRecord> {
+        self.goals[uav].iter().chain(&self.ended[uav]).find(|g| g.id == id)
+    }
+
+    /// `uav`'s executing goal and its last ended ones (the status topic).
+    pub fn goal_statuses(&self, uav: usize) -> impl Iterator<Item = &GoalRecord> {
+        self.goals[uav].iter().chain(&self.ended[uav])
+    }
+
+    /// What to publish, send or log next.
+    pub fn poll_output(&mut self) -> Option<ServerOutput> {
+        self.outputs.pop_front()
+    }
+
+    /// UAV `uav`'s pose at simulated time `t`. A tick is complete when
+    /// every UAV has reported the same time; then the laws run at it.
+    pub fn handle_pose(&mut self, uav: usize, t: f64, position: Point3<f64>) -> Result<(), String> {
+        let count = self.uav_count();
+        if uav >= count {
+            return Err(format!("there is no UAV {uav}; UAV ids are 0 to {}", count - 1));
+        }
+        if !t.is_finite() || !position.iter().all(|v| v.is_finite()) {
+            return Err(format!("pose {position:?} at t = {t} is not finite"));
+        }
+        self.latest[uav] = Some((t, position));
+        let complete = self.latest.iter().all(|l| l.is_some_and(|(lt, _)| lt == t));
+        if !complete {
+            return Ok(());
+        }
+        if t > self.now {
+            self.tick(t);
+        } else if self.acked == Some(t) && self.pending_ack.is_none() {
+            // The physics published an acknowledged tick again: it missed
+            // the acknowledgement.
+            self.latest.iter_mut().for_each(|l| *l = None);
+            self.outputs.push_back(ServerOutput::TickAck { t });
+        }
+        Ok(())
+    }
+
+    fn tick(&mut self, t: f64) {
+        self.now = t;
+        let grid = &self.core.world().config().grid;
+        let mut moved_cell = false;
+        for ((p, c), l) in self.positions.iter_mut().zip(&mut self.cells).zip(&self.latest) {
+            *p = l.expect("a complete tick").1;
+            let cell = grid.nearest_cell_from(p, *c);
+            moved_cell |= cell != *c;
+            *c = cell;
+        }
+        // With two UAVs the direction depends on the way-points alone; with
+        // more, on the distances too.
+        if moved_cell || self.uav_count() > 2 {
+            for uav in 0..self.uav_count() {
+                self.directions[uav] = self.core.direction(uav, &self.positions, &self.cells);
+            }
+        }
+        let laws = self.core.apply_laws(t, &self.positions);
+        if !laws.pops.is_empty() {
+            // Each pop's total counts this tick's pops up to it.
+            let mut running = self.core.pops().to_vec();
+            for pop in &laws.pops {
+                running[pop.uav] -= 1;
+            }
+            for pop in &laws.pops {
+                running[pop.uav] += 1;
+                self.outputs.push_back(ServerOutput::Reward { pop: *pop, total: running[pop.uav] });
+            }
+        }
+        self.bubbles_dirty |= !laws.pops.is_empty() || !laws.relapses.is_empty();
+        self.scan_from = Some(0);
+        if self.options.lockstep {
+            self.pending_ack = Some(t);
+        }
+        self.advance();
+    }
+
+    /// Finishes the moves that end at this tick, in UAV order; acknowledges
+    /// the tick when it may; publishes what is due. In lockstep the scan
+    /// pauses after each ended move until that UAV has its next goal, as
+    /// the in-process order of SPEC section 1 has it: UAV 1 decides knowing
+    /// UAV 0's new target, UAV 0 while UAV 1 still flies.
+    fn advance(&mut self) {
+        self.publish_due();
+        if let Some(from) = self.scan_from {
+            let resume = from == 0 || !self.options.lockstep || self.core.active_move(from - 1).is_some();
+            if resume {
+                self.scan_from = None;
+                let n = self.uav_count();
+                for uav in from..n {
+                    if let Some(result) = self.core.finish_move(uav, self.now, &self.positions) {
+                        let status = result.end.status();
+                        if !result.success() {
+                            self.log(Severity::Warn, format!("UAV {uav}: {}", result.message));
+                        }
+                        self.end_goal(uav, status, result);
+                        if self.options.lockstep && uav + 1 < n {
+                            self.scan_from = Some(uav + 1);
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(t) = self.pending_ack.filter(|_| self.scan_from.is_none()) {
+            if (0..self.uav_count()).all(|u| self.core.active_move(u).is_some()) {
+                self.outputs.push_back(ServerOutput::TickAck { t });
+                self.pending_ack = None;
+                self.acked = Some(t);
+            }
+        }
+    }
+
+    fn end_goal(&mut self, uav: usize, status: GoalStatus, result: MoveResult) {
+        let state_index = self.space.index(&result.state);
+        let Some(mut g) = self.goals[uav].take() else { return };
+        g.status = status;
+        g.result = Some(GoalResult { result, t: self.now, position: self.positions[uav], state_index });
+        let id = g.id;
+        if self.ended[uav].len() >= ENDED_GOALS_KEPT {
+            self.ended[uav].pop_front();
+        }
+        self.ended[uav].push_back(g);
+        self.outputs.push_back(ServerOutput::GoalEnded { uav, goal: id });
+        self.outputs.push_back(ServerOutput::Statuses { uav });
+    }
+
+    /// A goal for `uav`'s move action: `goal` is the request as read (or why
+    /// it could not be). Accepted goals start at once.
+    pub fn handle_goal(&mut self, uav: usize, id: GoalId, goal: Result<MoveGoal, String>) -> GoalVerdict {
+        let stamp_ns = ns(self.now.max(0.0));
+        let verdict = if uav >= self.uav_count() {
+            Err(format!("there is no UAV {uav}"))
+        } else if self.now < 0.0 {
+            Err("no pose received yet from the physics node".to_owned())
+        } else {
+            goal.and_then(|g| {
+                self.core.start_move(uav, g, self.now, &self.positions).map_err(|e| e.to_string())
+            })
+        };
+        let accepted = match verdict {
+            Ok(position) => {
+                self.outputs.push_back(ServerOutput::Setpoint { uav, position });
+                self.goals[uav] = Some(GoalRecord {
+                    id,
+                    accepted_ns: stamp_ns,
+                    status: GoalStatus::Executing,
+                    result: None,
+                });
+                self.outputs.push_back(ServerOutput::Statuses { uav });
+                self.advance();
+                true
+            }
+            Err(reason) => {
+                self.log(Severity::Warn, format!("rejected a move goal for UAV {uav}: {reason}"));
+                false
+            }
+        };
+        GoalVerdict { accepted, stamp_ns }
+    }
+
+    /// A request for the result of `uav`'s goal `id`.
+    pub fn handle_result_request(&self, uav: usize, id: GoalId) -> ResultAnswer<'_> {
+        match self.goal(uav, id) {
+            Some(g) if g.result.is_none() => ResultAnswer::Pending,
+            Some(g) => ResultAnswer::Ended(g),
+            None => ResultAnswer::Unknown,
+        }
+    }
+
+    /// A cancel request for `uav`'s goals, answered as rcl answers it.
+    pub fn handle_cancel(&mut self, uav: usize, target: CancelTarget) -> CancelAnswer {
+        // One goal at a time per UAV: the executing one, if the request names it.
+        let named = self.goals[uav]
+            .as_ref()
+            .filter(|g| target.cancels(g.id, g.accepted_ns))
+            .map(|g| (g.id, g.accepted_ns));
+        if let Some(goal) = named {
+            if let Some((result, hold)) = self.core.cancel_move(uav, self.now, &self.positions) {
+                self.outputs.push_back(ServerOutput::Setpoint { uav, position: hold });
+                self.end_goal(uav, GoalStatus::Canceled, result);
+                self.advance();
+                return CancelAnswer { code: CancelCode::None, canceling: vec![goal] };
+            }
+        }
+        let code = match target.goal_id {
+            Some(id) if self.ended[uav].iter().any(|g| g.id == id) => CancelCode::GoalTerminated,
+            Some(_) => CancelCode::UnknownGoal,
+            None => CancelCode::Rejected,
+        };
+        CancelAnswer { code, canceling: Vec::new() }
+    }
+
+    /// `/delete_model`: pops a bubble without reward.
+    pub fn handle_delete_model(&mut self, name: &str) -> Result<String, String> {
+        let t = self.now.max(0.0);
+        self.core.world_mut().delete_model(name, t)?;
+        self.bubbles_dirty = true;
+        self.advance();
+        Ok(format!("deleted '{name}'"))
+    }
+
+    /// `/add_model`: restores a popped bubble at its registered place.
+    pub fn handle_add_model(&mut self, name: &str, position: Option<[f64; 3]>) -> Result<String, String> {
+        self.core.world_mut().add_model(name, position)?;
+        self.bubbles_dirty = true;
+        self.advance();
+        Ok(format!("added '{name}'"))
+    }
+
+    fn log(&mut self, severity: Severity, message: String) {
+        self.outputs.push_back(ServerOutput::Log { severity, message });
+    }
+
+    /// Each UAV's state when it changed (all but the measured position) or
+    /// `state_period_s` after the last, with feedback on its running goal;
+    /// the bubbles when they changed and every second; the markers every
+    /// 0.1 s; all in simulated time.
+    fn publish_due(&mut self) {
+        let t = self.now;
+        if t < 0.0 {
+            return;
+        }
+        let world = self.core.world();
+        let time_code = StateSpace::time_code((0..world.bubbles().len()).map(|i| world.time_reward(i, t)));
+        for uav in 0..self.uav_count() {
+            let key = StateKey {
+                index: self.space.index_of_code(self.cells[uav], time_code, self.directions[uav]),
+                target: self.core.active_move(uav).map(|m| m.target),
+                collisions: self.core.world().uav_collisions()[uav],
+            };
+            let due = match self.last_states[uav] {
+                None => true,
+                Some((lt, last)) => last != key || t - lt + 1e-9 >= self.options.state_period_s,
+            };
+            if due {
+                self.last_states[uav] = Some((t, key));
+                self.outputs.push_back(ServerOutput::State { uav });
+                if let Some(g) = &self.goals[uav] {
+                    self.outputs.push_back(ServerOutput::Feedback { uav, goal: g.id });
+                }
+            }
+        }
+        let periodic = t + 1e-9 >= self.next_bubbles;
+        if periodic {
+            self.next_bubbles = t + 1.0;
+        }
+        if periodic || self.bubbles_dirty {
+            self.bubbles_dirty = false;
+            self.outputs.push_back(ServerOutput::Bubbles);
+        }
+        if t + 1e-9 >= self.next_markers {
+            self.next_markers = t + 0.1;
+            self.outputs.push_back(ServerOutput::Markers);
+        }
+    }
+}
+
+/// A move goal as the action's goal message gives it: a move's name, or
+/// (an empty name) a target way-point.
+pub fn move_goal(grid: &crate::grid::Grid, name: &str, target: Point3<f64>) -> Result<MoveGoal, String> {
+    if name.is_empty() {
+        if !target.iter().all(|v| v.is_finite()) {
+            return Err(format!("target {target:?} is not finite"));
+        }
+        grid.cell_at(&target)
+            .map(MoveGoal::Waypoint)
+            .ok_or_else(|| format!("target {target:?} is not a way-point of the grid"))
+    } else {
+        Move::from_name(name).map(MoveGoal::Step).ok_or_else(|| {
+            format!(
+                "unknown move '{name}'; allowed: move_left, move_right, move_backward, move_forward, move_down, \
+                 move_up, or an empty move with a target way-point"
+            )
+        })
+    }
+}
+
+/// Simulated seconds as ns.
+pub fn ns(t: f64) -> i64 {
+    (t * 1e9).round() as i64
+}
+
+impl MoveEnd {
+    /// The goal status a move's end gives.
+    pub fn status(self) -> GoalStatus {
+        match self {
+            MoveEnd::Reached => GoalStatus::Succeeded,
+            MoveEnd::TimedOut => GoalStatus::Aborted,
+            MoveEnd::Canceled => GoalStatus::Canceled,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{thesis_moves, thesis_world};
+
+    fn p(x: f64, y: f64, z: f64) -> Point3<f64> {
+        Point3::new(x, y, z)
+    }
+
+    fn server(uavs: usize, lockstep: bool) -> ActionServerProtocol {
+        let options = ServerOptions { lockstep, ..ServerOptions::default() };
+        ActionServerProtocol::new(&thesis_world(), thesis_moves(), uavs, options)
+    }
+
+    fn outputs(s: &mut ActionServerProtocol) -> Vec<ServerOutput> {
+        std::iter::from_fn(|| s.poll_output()).collect()
+    }
+
+    fn tick(s: &mut ActionServerProtocol, t: f64, at: &[Point3<f64>]) -> Vec<ServerOutput> {
+        for (u, q) in at.iter().enumerate() {
+            s.handle_pose(u, t, *q).unwrap();
+        }
+        outputs(s)
+    }
+
+    fn has(out: &[ServerOutput], f: impl Fn(&ServerOutput) -> bool) -> bool {
+        out.iter().any(f)
+    }
+
+    const UP: GoalId = [1; 16];
+    const DOWN: GoalId = [2; 16];
+
+    #[test]
+    fn a_tick_is_complete_only_when_every_uav_reported_it() {
+        let mut s = server(2, false);
+        s.handle_pose(0, 0.0, p(-2.0, 1.0, 2.0)).unwrap();
+        assert!(outputs(&mut s).is_empty());
+        assert!(s.now() < 0.0);
+        s.handle_pose(1, 0.0, p(-1.0, 1.0, 3.0)).unwrap();
+        let out = outputs(&mut s);
+        assert_eq!(s.now(), 0.0);
+        assert!(has(&out, |o| matches!(o, ServerOutput::State { uav: 1 })));
+        assert!(has(&out, |o| matches!(o, ServerOutput::Bubbles)));
+        assert!(s.handle_pose(0, 0.02, p(f64::NAN, 0.0, 0.0)).is_err(), "a malformed pose is refused");
+        assert!(s.handle_pose(2, 0.02, p(0.0, 0.0, 0.0)).is_err());
+    }
+
+    #[test]
+    fn goals_before_the_first_pose_off_the_grid_or_while_moving_are_rejected_with_a_reason() {
+        let mut s = server(1, false);
+        let v = s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp)));
+        assert!(!v.accepted);
+        assert!(has(
+            &outputs(&mut s),
+            |o| matches!(o, ServerOutput::Log { message, .. } if message.contains("no pose"))
+        ));
+        tick(&mut s, 0.0, &[p(-2.0, 1.0, 2.0)]);
+        assert!(!s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveLeft))).accepted);
+        assert!(
+            !s.handle_goal(0, UP, move_goal(&thesis_world().grid, "fly_away", Point3::origin())).accepted
+        );
+        let v = s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp)));
+        assert!(v.accepted);
+        let out = outputs(&mut s);
+        assert!(has(
+            &out,
+            |o| matches!(o, ServerOutput::Setpoint { uav: 0, position } if *position == p(-2.0, 1.0, 3.0))
+        ));
+        assert!(has(&out, |o| matches!(o, ServerOutput::Statuses { uav: 0 })));
+        assert!(!s.handle_goal(0, DOWN, Ok(MoveGoal::Step(Move::MoveDown))).accepted, "already moving");
+    }
+
+    #[test]
+    fn feedback_result_and_late_result_requests() {
+        let mut s = server(1, false);
+        tick(&mut s, 0.0, &[p(-2.0, 1.0, 2.0)]);
+        s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp)));
+        outputs(&mut s);
+        assert_eq!(s.handle_result_request(0, UP), ResultAnswer::Pending);
+        assert_eq!(s.handle_result_request(0, DOWN), ResultAnswer::Unknown);
+        // Half-way: feedback with the state, no result.
+        let out = tick(&mut s, 1.0, &[p(-2.0, 1.0, 2.5)]);
+        assert!(has(&out, |o| matches!(o, ServerOutput::Feedback { uav: 0, goal: UP })));
+        assert!(!has(&out, |o| matches!(o, ServerOutput::GoalEnded { .. })));
+        // Within the tolerance: the goal ends, succeeded.
+        let out = tick(&mut s, 2.2, &[p(-2.0, 1.0, 2.95)]);
+        assert!(has(&out, |o| matches!(o, ServerOutput::GoalEnded { uav: 0, goal: UP })));
+        let ResultAnswer::Ended(g) = s.handle_result_request(0, UP) else { panic!("ended") };
+        assert_eq!(g.status, GoalStatus::Succeeded);
+        assert!(g.result.as_ref().unwrap().result.message.starts_with("reached way-point (-2, 1, 3)"));
+    }
+
+    #[test]
+    fn a_move_that_cannot_finish_is_aborted_after_the_timeout_in_simulated_time() {
+        let mut s = server(1, false);
+        tick(&mut s, 0.0, &[p(-2.0, 1.0, 2.0)]);
+        s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp)));
+        outputs(&mut s);
+        assert!(!has(&tick(&mut s, 9.98, &[p(-2.0, 1.0, 2.0)]), |o| matches!(
+            o,
+            ServerOutput::GoalEnded { .. }
+        )));
+        let out = tick(&mut s, 10.0, &[p(-2.0, 1.0, 2.0)]);
+        assert!(has(
+            &out,
+            |o| matches!(o, ServerOutput::Log { severity: Severity::Warn, message } if message.contains("timed out"))
+        ));
+        assert_eq!(s.goal(0, UP).unwrap().status, GoalStatus::Aborted);
+    }
+
+    #[test]
+    fn cancels_by_id_by_time_and_all_answer_as_rcl_does() {
+        let mut s = server(1, false);
+        tick(&mut s, 0.0, &[p(-2.0, 1.0, 2.0)]);
+        let v = s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp)));
+        outputs(&mut s);
+        let other = CancelTarget { goal_id: Some(DOWN), accepted_up_to_ns: None };
+        assert_eq!(s.handle_cancel(0, other).code, CancelCode::UnknownGoal);
+        let too_early = CancelTarget { goal_id: None, accepted_up_to_ns: Some(v.stamp_ns - 1) };
+        assert_eq!(s.handle_cancel(0, too_early).code, CancelCode::Rejected);
+        let by_time = CancelTarget { goal_id: None, accepted_up_to_ns: Some(v.stamp_ns) };
+        let a = s.handle_cancel(0, by_time);
+        assert_eq!(a, CancelAnswer { code: CancelCode::None, canceling: vec![(UP, v.stamp_ns)] });
+        let out = outputs(&mut s);
+        assert!(
+            has(
+                &out,
+                |o| matches!(o, ServerOutput::Setpoint { uav: 0, position } if *position == p(-2.0, 1.0, 2.0))
+            ),
+            "holds"
+        );
+        assert_eq!(s.goal(0, UP).unwrap().status, GoalStatus::Canceled);
+        let by_id = CancelTarget { goal_id: Some(UP), accepted_up_to_ns: None };
+        assert_eq!(s.handle_cancel(0, by_id).code, CancelCode::GoalTerminated);
+        // All goals: the next one.
+        tick(&mut s, 0.02, &[p(-2.0, 1.0, 2.0)]);
+        s.handle_goal(0, DOWN, Ok(MoveGoal::Step(Move::MoveForward)));
+        let all = CancelTarget::from_request([0; 16], 0);
+        assert_eq!(s.handle_cancel(0, all).canceling.len(), 0, "move_forward left the grid: nothing runs");
+    }
+
+    #[test]
+    fn lockstep_releases_uav_1s_result_only_after_uav_0_has_its_next_goal() {
+        let mut s = server(2, true);
+        let out = tick(&mut s, 0.0, &[p(-2.0, 1.0, 2.0), p(-1.0, 1.0, 3.0)]);
+        assert!(!has(&out, |o| matches!(o, ServerOutput::TickAck { .. })), "no UAV has a goal yet");
+        assert_eq!(s.waiting_for_goals(), Some((0.0, 0)));
+        s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp)));
+        assert!(!has(&outputs(&mut s), |o| matches!(o, ServerOutput::TickAck { .. })));
+        s.handle_goal(1, DOWN, Ok(MoveGoal::Step(Move::MoveDown)));
+        assert!(has(&outputs(&mut s), |o| matches!(o, ServerOutput::TickAck { t } if *t == 0.0)));
+        // The physics sends the acknowledged tick again: acknowledged again.
+        assert!(has(&tick(&mut s, 0.0, &[p(-2.0, 1.0, 2.0), p(-1.0, 1.0, 3.0)]), |o| matches!(
+            o,
+            ServerOutput::TickAck { .. }
+        )));
+        // Both moves end at t = 2.2: UAV 0's result, then nothing until its goal.
+        let out = tick(&mut s, 2.2, &[p(-2.0, 1.0, 3.0), p(-1.0, 1.0, 2.0)]);
+        assert!(has(&out, |o| matches!(o, ServerOutput::GoalEnded { uav: 0, .. })));
+        assert!(!has(&out, |o| matches!(o, ServerOutput::GoalEnded { uav: 1, .. })));
+        assert_eq!(s.waiting_for_goals(), Some((2.2, 0)));
+        s.handle_goal(0, [3; 16], Ok(MoveGoal::Step(Move::MoveDown)));
+        let out = outputs(&mut s);
+        let ended_1 = out.iter().position(|o| matches!(o, ServerOutput::GoalEnded { uav: 1, .. })).unwrap();
+        let state_0 = out.iter().position(|o| matches!(o, ServerOutput::State { uav: 0 })).unwrap();
+        assert!(state_0 < ended_1, "UAV 1 learns UAV 0's new target before its own result");
+        assert!(!has(&out, |o| matches!(o, ServerOutput::TickAck { .. })));
+        s.handle_goal(1, [4; 16], Ok(MoveGoal::Step(Move::MoveUp)));
+        assert!(has(&outputs(&mut s), |o| matches!(o, ServerOutput::TickAck { t } if *t == 2.2)));
+        assert_eq!(s.waiting_for_goals(), None);
+    }
+
+    #[test]
+    fn each_pop_is_one_reward_event_with_the_running_total() {
+        let mut s = server(1, false);
+        let out = tick(&mut s, 0.0, &[p(-2.0, 0.0, 2.0)]);
+        let rewards: Vec<_> = out.iter().filter(|o| matches!(o, ServerOutput::Reward { .. })).collect();
+        assert_eq!(rewards.len(), 1);
+        assert!(
+            matches!(rewards[0], ServerOutput::Reward { total: 1, pop } if pop.uav == 0 && pop.bubble == 0)
+        );
+        assert!(s.handle_delete_model("bubble_2").is_ok());
+        assert!(s.handle_delete_model("bubble_2").unwrap_err().contains("bubble_2"));
+        assert!(has(&outputs(&mut s), |o| matches!(o, ServerOutput::Bubbles)));
+    }
+}
