@@ -119,12 +119,12 @@ fn an_episode_over_dds_moves_learns_pops_and_relapses() {
 
 #[test]
 fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_engine() {
-    // Its two episodes use this domain and the next.
+    // Each run's two episodes use this domain and the next.
     let domain = domain(6);
     let dir = tempfile::tempdir().unwrap();
     let points = "experiment.start_points=[[-2.0, 0.0, 2.0], [-2.0, 1.0, 2.0]]";
-    let run = |engine: &str| {
-        let out = dir.path().join(engine);
+    let run = |engine: &str, algorithm: &str| {
+        let out = dir.path().join(format!("{engine}_{algorithm}"));
         let args = [
             "experiment",
             "--engine",
@@ -132,7 +132,7 @@ fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_
             "--duration",
             "60",
             "--algorithms",
-            "q_htn",
+            algorithm,
             "--set",
             points,
             "--quiet",
@@ -144,15 +144,28 @@ fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
         assert!(out.join("figures").is_dir() && out.join("timeseries.csv").is_file());
-        (summary["algorithms"]["q_htn"].clone(), episodes_without_unobserved(&out.join("episodes.csv")))
+        let series = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+        (
+            summary["algorithms"][algorithm].clone(),
+            episodes_without_unobserved(&out.join("episodes.csv")),
+            series,
+        )
     };
-    let (dds, dds_episodes) = run("dds");
-    let (_, inproc_episodes) = run("inproc");
-    assert_eq!(dds["episodes"], 2);
-    assert!(dds["pops_sum"]["mean"].as_f64().unwrap() > 5.0, "{dds}");
-    // The same seeds and, in lockstep, the same order of decisions: the
-    // episodes are the same, decision for decision.
-    assert_eq!(dds_episodes, inproc_episodes);
+    for algorithm in ["q_htn", "q"] {
+        let (dds, dds_episodes, dds_series) = run("dds", algorithm);
+        let (_, inproc_episodes, inproc_series) = run("inproc", algorithm);
+        assert_eq!(dds["episodes"], 2);
+        assert!(dds["pops_sum"]["mean"].as_f64().unwrap() > 5.0, "{dds}");
+        // The same seeds and, in lockstep, the same order of decisions: the
+        // episodes are the same, decision for decision.
+        assert_eq!(dds_episodes, inproc_episodes, "{algorithm}");
+        // The metrics are rebuilt with the engine's own code: every second
+        // of every UAV is the same, eps included.
+        for (i, (a, b)) in dds_series.lines().zip(inproc_series.lines()).enumerate() {
+            assert_eq!(a, b, "{algorithm}: timeseries.csv line {}", i + 1);
+        }
+        assert_eq!(dds_series.lines().count(), inproc_series.lines().count());
+    }
 }
 
 /// The rows of an episodes.csv without the two columns the DDS engine
