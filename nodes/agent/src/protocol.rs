@@ -162,17 +162,18 @@ impl ControllerProtocol {
 
     /// The goal or its result was lost (`why`): decide again a little later.
     pub fn handle_goal_lost(&mut self, why: &str) {
-        if matches!(self.phase, Phase::Sent { .. }) {
-            self.controller.abandon();
+        match self.phase {
+            // The goal never ran: its draws are undone.
+            Phase::Sent { .. } => self.controller.abandon(),
+            Phase::Running => {}
+            Phase::Start | Phase::Retry { .. } => return,
         }
-        if matches!(self.phase, Phase::Sent { .. } | Phase::Running) {
-            self.outputs.push_back(ControllerOutput::Log {
-                severity: Severity::Warn,
-                message: format!("{why}; deciding again"),
-            });
-            self.phase = Phase::Retry { at: self.retry_at() };
-            self.try_decide();
-        }
+        self.outputs.push_back(ControllerOutput::Log {
+            severity: Severity::Warn,
+            message: format!("{why}; deciding again"),
+        });
+        self.phase = Phase::Retry { at: self.retry_at() };
+        self.try_decide();
     }
 
     /// The result of the running goal: the reward credited during the move

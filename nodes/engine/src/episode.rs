@@ -205,7 +205,7 @@ impl Engine {
                     .expect("the action server's setpoints are on the grid");
             }
             ServerOutput::State { uav } => {
-                let update = self.server.state_update(uav);
+                let update = self.server.state_update(uav).expect("published");
                 for c in &mut self.controllers {
                     c.handle_state(update);
                 }

@@ -148,13 +148,13 @@ pub fn reward_message(server: &ActionServerProtocol, pop: &Pop, total: u32) -> R
     }
 }
 
-/// UAV `uav`'s state message now: its 7-field state, move and collisions.
-pub fn state_update(server: &ActionServerProtocol, uav: usize) -> UavStateMsg {
+/// UAV `uav`'s state message as the action server last published it: its
+/// 7-field state, move and collisions.
+pub fn published_state_message(server: &ActionServerProtocol, uav: usize) -> UavStateMsg {
     let grid = &server.core().world().config().grid;
-    let (state, position, collisions) = server.state_report(uav);
-    let target = server.core().active_move(uav).map(|m| m.target);
-    let index = server.space().index(&state);
-    let mut msg = state_message(grid, uav, server.now(), &position, &state, index, target);
+    let (update, state, position, collisions) =
+        server.state_report(uav).expect("a state message follows the state's publication");
+    let mut msg = state_message(grid, uav, update.t, &position, &state, update.state_index, update.target);
     msg.collisions = collisions;
     msg
 }

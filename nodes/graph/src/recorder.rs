@@ -17,8 +17,8 @@ use perpetua_world::{ActionServerProtocol, ServerOutput};
 
 use crate::bag::{BagError, BagSummary, BagWriter, Qos, TopicSpec};
 use crate::messages::{
-    bubbles, header, markers, point, pose_message, reward_message, reward_topic, state_topic, state_update,
-    telemetry_message, time, uav_topic, EVENT_DEPTH,
+    bubbles, header, markers, point, pose_message, published_state_message, reward_message, reward_topic,
+    state_topic, telemetry_message, time, uav_topic, EVENT_DEPTH,
 };
 
 const STREAM: Qos = Qos { transient_local: false, depth: 10 };
@@ -108,7 +108,7 @@ impl EpisodeObserver for BagRecorder {
                 );
             }
             ServerOutput::State { uav } => {
-                let m = state_update(server, *uav);
+                let m = published_state_message(server, *uav);
                 self.put(uav_topic_index(*uav, STATE), t, &m);
             }
             ServerOutput::Reward { pop, total } => {

@@ -127,11 +127,6 @@ impl PhysicsProtocol {
         self.sim.time()
     }
 
-    /// The pacing in force.
-    pub fn pacing(&self) -> Pacing {
-        self.pacing
-    }
-
     /// Whether the duration is over (the node stops).
     pub fn is_finished(&self) -> bool {
         self.finished

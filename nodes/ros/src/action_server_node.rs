@@ -21,7 +21,7 @@ use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_msgs::visualization_msgs::msg::MarkerArray;
 use perpetua_world::{
     ActionServerProtocol, CancelCode, CancelTarget, GoalRecord, GoalStatus, ResultAnswer, ServerOptions,
-    ServerOutput, Severity,
+    ServerOutput,
 };
 use ros2_client::action::{ActionServerQosPolicies, GetResultResponse, GoalId, SendGoalResponse};
 use ros2_client::action_msgs::{GoalInfo, GoalStatus as GoalStatusMsg, GoalStatusArray, GoalStatusEnum};
@@ -86,13 +86,15 @@ fn stamp(ns: i64) -> ros2_client::builtin_interfaces::Time {
 }
 
 /// The result message of an ended goal.
-fn result_message(grid: &perpetua_world::Grid, uav: usize, g: &GoalRecord) -> Move_Result {
+fn result_message(protocol: &ActionServerProtocol, uav: usize, g: &GoalRecord) -> Move_Result {
     let Some(r) = &g.result else { return Move_Result::default() };
+    let grid = &protocol.core().world().config().grid;
+    let index = protocol.space().index(&r.result.state);
     Move_Result {
         success: r.result.success(),
         message: r.result.message.clone(),
         reward: r.result.reward,
-        state: state_message(grid, uav, r.t, &r.position, &r.result.state, r.state_index, None),
+        state: state_message(grid, uav, r.t, &r.position, &r.result.state, index, None),
     }
 }
 
@@ -121,7 +123,6 @@ fn publish_outputs(
     out: &Endpoints,
     waiting_results: &mut HashMap<(usize, perpetua_world::GoalId), Vec<RmwRequestId>>,
 ) {
-    let grid = protocol.core().world().config().grid.clone();
     while let Some(o) = protocol.poll_output() {
         let now = protocol.now();
         match o {
@@ -133,7 +134,7 @@ fn publish_outputs(
             ServerOutput::State { uav } => logged(
                 ros,
                 "publishing a state",
-                out.states[uav].publish(messages::state_update(protocol, uav)),
+                out.states[uav].publish(messages::published_state_message(protocol, uav)),
             ),
             ServerOutput::Reward { pop, total } => logged(
                 ros,
@@ -162,7 +163,7 @@ fn publish_outputs(
             }
             ServerOutput::GoalEnded { uav, goal } => {
                 let Some(g) = protocol.goal(uav, goal) else { continue };
-                let (status, result) = (status_enum(g.status), result_message(&grid, uav, g));
+                let (status, result) = (status_enum(g.status), result_message(protocol, uav, g));
                 for req in waiting_results.remove(&(uav, goal)).unwrap_or_default() {
                     let response = GetResultResponse { status, result: result.clone() };
                     logged(ros, "sending a move result", out.moves[uav].send_result(req, response));
@@ -185,7 +186,7 @@ fn publish_outputs(
             ServerOutput::TickAck { t } => {
                 logged(ros, "acknowledging a tick", out.ack.publish(Clock { clock: time(t) }))
             }
-            ServerOutput::Log { severity, message } => ros.log(log_level(severity), &message),
+            ServerOutput::Log { severity, message } => ros.log_severity(severity, &message),
         }
     }
 }
@@ -296,7 +297,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     }
                     ResultAnswer::Ended(g) => GetResultResponse {
                         status: status_enum(g.status),
-                        result: result_message(&grid, uav, g),
+                        result: result_message(&protocol, uav, g),
                     },
                     ResultAnswer::Unknown => {
                         GetResultResponse { status: GoalStatusEnum::Unknown, result: Move_Result::default() }
@@ -375,13 +376,6 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         if idle {
             std::thread::sleep(Duration::from_micros(500));
         }
-    }
-}
-
-fn log_level(s: Severity) -> LogLevel {
-    match s {
-        Severity::Info => LogLevel::Info,
-        Severity::Warn => LogLevel::Warn,
     }
 }
 

@@ -12,7 +12,7 @@ use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_
 use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, UavState as UavStateMsg};
 use perpetua_msgs::ros2::action_type_name;
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
-use perpetua_world::{Grid, Severity, StateSpace, StateUpdate};
+use perpetua_world::{Grid, StateSpace, StateUpdate};
 use ros2_client::action::{ActionClientQosPolicies, GoalId};
 use ros2_client::log::LogLevel;
 use ros2_client::{ParameterValue as P, RmwRequestId};
@@ -58,7 +58,7 @@ enum InFlight {
 }
 
 /// A state message as the protocol takes it, or why it is malformed.
-fn state_update(
+fn update_of_message(
     grid: &Grid,
     space: &StateSpace,
     bubbles: usize,
@@ -131,7 +131,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut any = false;
         for (j, sub) in state_subs.iter().enumerate() {
             any |= ros.take_all(sub, &format!("state of UAV {j}"), |m| {
-                let update = state_update(&grid, &space, bubbles, &m)?;
+                let update = update_of_message(&grid, &space, bubbles, &m)?;
                 if update.uav != j {
                     return Err(format!("uav_id {} on the topic of UAV {j}", update.uav));
                 }
@@ -217,13 +217,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         ros.log(LogLevel::Warn, &format!("publishing telemetry failed: {e:?}"));
                     }
                 }
-                ControllerOutput::Log { severity, message } => ros.log(
-                    match severity {
-                        Severity::Info => LogLevel::Info,
-                        Severity::Warn => LogLevel::Warn,
-                    },
-                    &message,
-                ),
+                ControllerOutput::Log { severity, message } => ros.log_severity(severity, &message),
             }
         }
         if idle {

@@ -119,8 +119,9 @@ impl EpisodeWatcher {
     /// Off-target pops and failed moves are not on any topic: they are 0.
     pub fn result(&self, config: &Config, spec: EpisodeSpec) -> EpisodeResult {
         let uavs = self.telemetry.len();
-        // (stamp, order within a tick: collisions and pops before decisions, event)
-        let mut events: Vec<(f64, u8, usize, Event)> = Vec::new();
+        // (stamp, UAV, event); the order within a tick does not matter: the
+        // metrics are sampled at its end.
+        let mut events: Vec<(f64, usize, Event)> = Vec::new();
         for u in 0..uavs {
             for m in &self.seen_telemetry[u] {
                 let source = match m.source.as_str() {
@@ -136,23 +137,23 @@ impl EpisodeWatcher {
                     states_visited: m.states_visited as usize,
                     decisions: m.decisions,
                 };
-                events.push((seconds(&m.header.stamp), 1, u, Event::Decision(record)));
+                events.push((seconds(&m.header.stamp), u, Event::Decision(record)));
             }
             for r in &self.seen_rewards[u] {
-                events.push((seconds(&r.header.stamp), 0, u, Event::Pop));
+                events.push((seconds(&r.header.stamp), u, Event::Pop));
             }
             for &(t, c) in &self.seen_collisions[u] {
-                events.push((t, 0, u, Event::Collisions(c)));
+                events.push((t, u, Event::Collisions(c)));
             }
         }
-        events.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        events.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut metrics = EpisodeMetrics::new(config, spec.algorithm, uavs);
         let dt = config.physics.dt;
         let ticks = (config.duration_s / dt).round() as u64;
         let mut next = events.iter().peekable();
         for k in 0..=ticks {
             let t = k as f64 * dt;
-            while let Some((_, _, u, e)) = next.next_if(|e| e.0 <= t + dt / 4.0) {
+            while let Some((_, u, e)) = next.next_if(|e| e.0 <= t + dt / 4.0) {
                 match e {
                     Event::Decision(d) => metrics.on_decision(*u, *d),
                     Event::Pop => metrics.on_pop(*u),

@@ -118,16 +118,20 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         &format!("{n} UAVs, dt {dt} s, clock {}", if external { "external" } else { "internal" }),
     );
 
+    let publish_poses = |protocol: &PhysicsProtocol, t: f64| -> anyhow::Result<()> {
+        for (uav, p) in protocol.positions().iter().enumerate() {
+            pose_pubs[uav]
+                .publish(pose_message(p, t))
+                .map_err(|e| anyhow::anyhow!("publishing a pose: {e:?}"))?;
+        }
+        Ok(())
+    };
     // Publishes what the protocol put out; true once the episode is over.
     let publish = |protocol: &mut PhysicsProtocol| -> anyhow::Result<bool> {
         while let Some(out) = protocol.poll_output() {
             match out {
                 PhysicsOutput::Tick { t, .. } => {
-                    for (uav, p) in protocol.positions().iter().enumerate() {
-                        pose_pubs[uav]
-                            .publish(pose_message(p, t))
-                            .map_err(|e| anyhow::anyhow!("publishing a pose: {e:?}"))?;
-                    }
+                    publish_poses(protocol, t)?;
                     if let Some(c) = &clock_pub {
                         c.publish(Clock { clock: time(t) })
                             .map_err(|e| anyhow::anyhow!("publishing /clock: {e:?}"))?;
@@ -150,11 +154,16 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     if publish(&mut protocol)? {
         return Ok(());
     }
-    let mut last_publish = Instant::now();
+    let mut last_activity = Instant::now();
+    let mut rtf_seen = rtf;
     loop {
         let mut idle = true;
         idle &= !drain_setpoints(&ros, &setpoint_subs, &mut protocol);
-        if let P::Double(rtf) = ros.param("real_time_factor") {
+        // A run-time set of the factor takes effect at once; a bad one is
+        // said once and the pacing stays as it was.
+        let rtf = ros.f64("real_time_factor");
+        if rtf.to_bits() != rtf_seen.to_bits() {
+            rtf_seen = rtf;
             if let Err(e) = protocol.set_real_time_factor(now(), rtf) {
                 ros.log(LogLevel::Warn, &format!("parameter 'real_time_factor': {e}"));
             }
@@ -178,20 +187,17 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         }
         // A tick published before the action server matched is lost:
         // publish it again until it is acknowledged.
-        if protocol.unacknowledged().is_some() && last_publish.elapsed() > Duration::from_millis(200) {
-            let t = protocol.time();
-            for (uav, p) in protocol.positions().iter().enumerate() {
-                pose_pubs[uav]
-                    .publish(pose_message(p, t))
-                    .map_err(|e| anyhow::anyhow!("publishing a pose: {e:?}"))?;
-            }
-            last_publish = Instant::now();
+        if let Some(t) =
+            protocol.unacknowledged().filter(|_| last_activity.elapsed() > Duration::from_millis(200))
+        {
+            publish_poses(&protocol, t)?;
+            last_activity = Instant::now();
         }
         if publish(&mut protocol).context("publishing the tick")? {
             return Ok(());
         }
         if !idle {
-            last_publish = Instant::now();
+            last_activity = Instant::now();
         }
         if idle {
             let wait = protocol.poll_timeout().map_or(0.0005, |due| (due - now()).clamp(0.0, 0.0005));

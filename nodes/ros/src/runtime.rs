@@ -352,6 +352,15 @@ impl RosNode {
         }
     }
 
+    /// Logs a protocol's message at its severity.
+    pub fn log_severity(&self, severity: perpetua_world::Severity, message: &str) {
+        let level = match severity {
+            perpetua_world::Severity::Info => LogLevel::Info,
+            perpetua_world::Severity::Warn => LogLevel::Warn,
+        };
+        self.log(level, message);
+    }
+
     /// Logs to /rosout and to stderr.
     pub fn log(&self, level: LogLevel, message: &str) {
         ros2_client::rosout!(self.node, level, "{}", message);

@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::config::{MoveParams, WorldConfig, TIME_EPSILON};
 use crate::grid::{Cell, Move};
 use crate::laws::{LawsOutcome, World};
-use crate::state::{Direction, StateSpace, UavState};
+use crate::state::{Direction, UavState};
 
 /// What a move goal asks for: one of the six moves, or a way-point.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -194,14 +194,6 @@ impl ActionServer {
     /// The way-point of each UAV at `positions`.
     pub fn cells(&self, positions: &[Point3<f64>]) -> Vec<Cell> {
         positions.iter().map(|p| self.world.config().grid.nearest_cell(p)).collect()
-    }
-
-    /// The dense index of [`ActionServer::state_of`] in `space` for a UAV
-    /// at way-point `cell` whose direction field is `direction`
-    /// ([`ActionServer::direction`]), without building the state.
-    pub fn state_index(&self, space: &StateSpace, t: f64, cell: Cell, direction: Direction) -> u64 {
-        let time_rewards = (0..self.world.bubbles().len()).map(|i| self.world.time_reward(i, t));
-        space.index_of(cell, time_rewards, direction)
     }
 
     /// The direction of the nearest horizontally adjacent other UAV (lowest

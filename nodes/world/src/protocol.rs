@@ -63,8 +63,6 @@ pub struct GoalResult {
     pub t: f64,
     /// The UAV's measured position then.
     pub position: Point3<f64>,
-    /// The dense index of the state reached.
-    pub state_index: u64,
 }
 
 /// One goal of a UAV's move action.
@@ -180,7 +178,7 @@ pub enum ServerOutput {
     },
     /// A UAV's state is due (it changed, or the state period passed):
     /// [`ActionServerProtocol::state_update`] and
-    /// [`ActionServerProtocol::state_report`] give its contents.
+    /// [`ActionServerProtocol::state_report`] give what was published.
     State {
         /// The UAV.
         uav: usize,
@@ -253,12 +251,20 @@ impl Default for ServerOptions {
 /// How many ended goals each UAV remembers for late result requests.
 const ENDED_GOALS_KEPT: usize = 16;
 
-/// What is compared to decide whether a UAV's state changed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct StateKey {
-    index: u64,
-    target: Option<Cell>,
+/// A UAV's state as last published, with its collision count: all but the
+/// time is compared to decide whether the state changed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PublishedState {
+    update: StateUpdate,
     collisions: u32,
+}
+
+impl PublishedState {
+    fn same_fields(&self, other: &PublishedState) -> bool {
+        self.update.state_index == other.update.state_index
+            && self.update.target == other.update.target
+            && self.collisions == other.collisions
+    }
 }
 
 /// The action server's logic.
@@ -287,7 +293,8 @@ pub struct ActionServerProtocol {
     pending_ack: Option<f64>,
     /// Lockstep: the last tick acknowledged.
     acked: Option<f64>,
-    last_states: Vec<Option<(f64, StateKey)>>,
+    /// Each UAV's state as last published.
+    published: Vec<Option<PublishedState>>,
     next_bubbles: f64,
     next_markers: f64,
     bubbles_dirty: bool,
@@ -312,7 +319,7 @@ impl ActionServerProtocol {
             scan_from: None,
             pending_ack: None,
             acked: None,
-            last_states: vec![None; uavs],
+            published: vec![None; uavs],
             next_bubbles: 0.0,
             next_markers: 0.0,
             bubbles_dirty: true,
@@ -356,23 +363,18 @@ impl ActionServerProtocol {
         Some((t, uav))
     }
 
-    /// UAV `uav`'s state now, as a controller needs it.
-    pub fn state_update(&self, uav: usize) -> StateUpdate {
-        let index = self.core.state_index(&self.space, self.now, self.cells[uav], self.directions[uav]);
-        StateUpdate {
-            uav,
-            t: self.now,
-            waypoint: self.space.waypoint(index),
-            state_index: index,
-            target: self.core.active_move(uav).map(|m| m.target),
-        }
+    /// UAV `uav`'s state as last published ([`ServerOutput::State`]), as a
+    /// controller needs it; `None` before the first.
+    pub fn state_update(&self, uav: usize) -> Option<StateUpdate> {
+        self.published[uav].map(|p| p.update)
     }
 
-    /// UAV `uav`'s whole state now, for its state message: the 7 fields,
-    /// the measured position and the collisions it took part in.
-    pub fn state_report(&self, uav: usize) -> (UavState, Point3<f64>, u32) {
-        let state = self.core.state_of(uav, self.now, &self.positions);
-        (state, self.positions[uav], self.core.world().uav_collisions()[uav])
+    /// UAV `uav`'s whole state as last published, for its state message:
+    /// the 7 fields, the measured position and the collisions it took part
+    /// in. Read it when its [`ServerOutput::State`] comes out.
+    pub fn state_report(&self, uav: usize) -> Option<(StateUpdate, UavState, Point3<f64>, u32)> {
+        let p = self.published[uav]?;
+        Some((p.update, self.space.state(p.update.state_index), self.positions[uav], p.collisions))
     }
 
     /// A goal of `uav`, executing or among the last ended.
@@ -490,10 +492,9 @@ impl ActionServerProtocol {
     }
 
     fn end_goal(&mut self, uav: usize, status: GoalStatus, result: MoveResult) {
-        let state_index = self.space.index(&result.state);
         let Some(mut g) = self.goals[uav].take() else { return };
         g.status = status;
-        g.result = Some(GoalResult { result, t: self.now, position: self.positions[uav], state_index });
+        g.result = Some(GoalResult { result, t: self.now, position: self.positions[uav] });
         let id = g.id;
         if self.ended[uav].len() >= ENDED_GOALS_KEPT {
             self.ended[uav].pop_front();
@@ -602,17 +603,21 @@ impl ActionServerProtocol {
         let world = self.core.world();
         let time_code = StateSpace::time_code((0..world.bubbles().len()).map(|i| world.time_reward(i, t)));
         for uav in 0..self.uav_count() {
-            let key = StateKey {
-                index: self.space.index_of_code(self.cells[uav], time_code, self.directions[uav]),
-                target: self.core.active_move(uav).map(|m| m.target),
-                collisions: self.core.world().uav_collisions()[uav],
+            let now = PublishedState {
+                update: StateUpdate {
+                    uav,
+                    t,
+                    waypoint: self.cells[uav],
+                    state_index: self.space.index_of_code(self.cells[uav], time_code, self.directions[uav]),
+                    target: self.core.active_move(uav).map(|m| m.target),
+                },
+                collisions: world.uav_collisions()[uav],
             };
-            let due = match self.last_states[uav] {
-                None => true,
-                Some((lt, last)) => last != key || t - lt + 1e-9 >= self.options.state_period_s,
-            };
+            let due = self.published[uav].is_none_or(|last| {
+                !last.same_fields(&now) || t - last.update.t + 1e-9 >= self.options.state_period_s
+            });
             if due {
-                self.last_states[uav] = Some((t, key));
+                self.published[uav] = Some(now);
                 self.outputs.push_back(ServerOutput::State { uav });
                 if let Some(g) = &self.goals[uav] {
                     self.outputs.push_back(ServerOutput::Feedback { uav, goal: g.id });
@@ -804,11 +809,14 @@ mod tests {
         assert_eq!(s.goal(0, UP).unwrap().status, GoalStatus::Canceled);
         let by_id = CancelTarget { goal_id: Some(UP), accepted_up_to_ns: None };
         assert_eq!(s.handle_cancel(0, by_id).code, CancelCode::GoalTerminated);
-        // All goals: the next one.
+        // All goals: with none running (move_forward leaves the grid, so it
+        // is refused), nothing to cancel; then the next one that runs.
         tick(&mut s, 0.02, &[p(-2.0, 1.0, 2.0)]);
         s.handle_goal(0, DOWN, Ok(MoveGoal::Step(Move::MoveForward)));
         let all = CancelTarget::from_request([0; 16], 0);
         assert_eq!(s.handle_cancel(0, all).canceling.len(), 0, "move_forward left the grid: nothing runs");
+        assert!(s.handle_goal(0, DOWN, Ok(MoveGoal::Step(Move::MoveRight))).accepted);
+        assert_eq!(s.handle_cancel(0, all).canceling, vec![(DOWN, ns(0.02))]);
     }
 
     #[test]
