@@ -6,9 +6,10 @@
 //! `uav_N/move` action, sending the setpoints.
 
 use std::collections::HashMap;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use anyhow::anyhow;
+use anyhow::{anyhow, bail};
+use futures::StreamExt as _;
 use perpetua_graph::messages;
 use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
 use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_Result};
@@ -32,7 +33,7 @@ use crate::graph::{
     header, latched_qos, point, point3, reward_topic, seconds, state_message, state_topic, stream_qos, time,
     uav_topic, EVENT_DEPTH,
 };
-use crate::runtime::{ParamSpec, RosNode};
+use crate::runtime::{self, ParamSpec, RosNode};
 use crate::{config_params, load_config, service_mapping};
 
 /// The parameters of the action server.
@@ -263,119 +264,138 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         ),
     );
 
-    let mut waiting_results: HashMap<(usize, perpetua_world::GoalId), Vec<RmwRequestId>> = HashMap::new();
-    let mut waiting_since: Option<((f64, usize), Instant)> = None;
-    loop {
-        let mut idle = true;
-        for (uav, sub) in pose_subs.iter().enumerate() {
-            idle &= !ros.take_all(sub, &format!("pose of UAV {uav}"), |pose| {
-                protocol.handle_pose(uav, seconds(&pose.header.stamp), point3(&pose.pose.position))
-            });
-            publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
-        }
-        for uav in 0..n {
-            while let Ok(Some((req_id, request))) = out.moves[uav].receive_goal() {
-                idle = false;
-                let goal = perpetua_world::protocol::move_goal(
-                    &grid,
-                    &request.goal.r#move,
-                    point3(&request.goal.target),
-                );
-                let verdict = protocol.handle_goal(uav, goal_id(request.goal_id), goal);
-                let response =
-                    SendGoalResponse { accepted: verdict.accepted, stamp: stamp(verdict.stamp_ns) };
-                logged(&ros, "answering a move goal", out.moves[uav].send_goal_response(req_id, response));
-                publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
-            }
-            while let Ok(Some((req_id, request))) = out.moves[uav].receive_result_request() {
-                idle = false;
-                let id = goal_id(request.goal_id);
-                let response = match protocol.handle_result_request(uav, id) {
-                    ResultAnswer::Pending => {
-                        waiting_results.entry((uav, id)).or_default().push(req_id);
-                        continue;
+    let mut spinner_stopped = ros.spinner_stopped();
+    let ros = &ros;
+    runtime::block_on(async move {
+        let mut waiting_results: HashMap<(usize, perpetua_world::GoalId), Vec<RmwRequestId>> = HashMap::new();
+        let mut poses = runtime::indexed_samples(&pose_subs);
+        let servers: Vec<_> = out.moves.iter().map(|m| m.servers()).collect();
+        let mut goals = futures::stream::select_all(
+            servers.iter().enumerate().map(|(uav, s)| s.0.receive_request_stream().map(move |r| (uav, r))),
+        );
+        let mut cancels = futures::stream::select_all(
+            servers.iter().enumerate().map(|(uav, s)| s.1.receive_request_stream().map(move |r| (uav, r))),
+        );
+        let mut results = futures::stream::select_all(
+            servers.iter().enumerate().map(|(uav, s)| s.2.receive_request_stream().map(move |r| (uav, r))),
+        );
+        let mut deletes = delete_server.receive_request_stream();
+        let mut adds = add_server.receive_request_stream();
+        // Lockstep waits for the next goals as long as it takes; every 5 s
+        // of waiting for the same goal it says so.
+        let mut waiting_report = tokio::time::interval(Duration::from_secs(5));
+        waiting_report.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut waited_for = None;
+        loop {
+            tokio::select! {
+                why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
+                Some((uav, sample)) = poses.next() => {
+                    ros.accept_sample(sample, &format!("pose of UAV {uav}"), |pose| {
+                        protocol.handle_pose(uav, seconds(&pose.header.stamp), point3(&pose.pose.position))
+                    });
+                }
+                Some((uav, request)) = goals.next() => match request {
+                    Ok((req_id, request)) => {
+                        let goal = perpetua_world::protocol::move_goal(
+                            &grid,
+                            &request.goal.r#move,
+                            point3(&request.goal.target),
+                        );
+                        let verdict = protocol.handle_goal(uav, goal_id(request.goal_id), goal);
+                        let response =
+                            SendGoalResponse { accepted: verdict.accepted, stamp: stamp(verdict.stamp_ns) };
+                        logged(ros, "answering a move goal", out.moves[uav].send_goal_response(req_id, response));
                     }
-                    ResultAnswer::Ended(g) => GetResultResponse {
-                        status: status_enum(g.status),
-                        result: result_message(&protocol, uav, g),
-                    },
-                    ResultAnswer::Unknown => {
-                        GetResultResponse { status: GoalStatusEnum::Unknown, result: Move_Result::default() }
+                    Err(e) => dropped(ros, &format!("move goal for UAV {uav}"), e),
+                },
+                Some((uav, request)) = results.next() => match request {
+                    Ok((req_id, request)) => {
+                        let id = goal_id(request.goal_id);
+                        let response = match protocol.handle_result_request(uav, id) {
+                            ResultAnswer::Pending => {
+                                waiting_results.entry((uav, id)).or_default().push(req_id);
+                                continue;
+                            }
+                            ResultAnswer::Ended(g) => GetResultResponse {
+                                status: status_enum(g.status),
+                                result: result_message(&protocol, uav, g),
+                            },
+                            ResultAnswer::Unknown => GetResultResponse {
+                                status: GoalStatusEnum::Unknown,
+                                result: Move_Result::default(),
+                            },
+                        };
+                        logged(ros, "sending a move result", out.moves[uav].send_result(req_id, response));
                     }
-                };
-                logged(&ros, "sending a move result", out.moves[uav].send_result(req_id, response));
-            }
-            while let Ok(Some((req_id, request))) = out.moves[uav].receive_cancel_request() {
-                idle = false;
-                use ros2_client::action_msgs::{CancelGoalResponse, CancelGoalResponseEnum as Code};
-                let Some(target) = cancel_request_goal(&request) else {
-                    ros.log(
-                        LogLevel::Warn,
-                        &format!("dropped a cancel request for UAV {uav}: not decodable"),
-                    );
-                    continue;
-                };
-                let answer = protocol.handle_cancel(uav, target);
-                let response = CancelGoalResponse {
-                    return_code: match answer.code {
-                        CancelCode::None => Code::None,
-                        CancelCode::Rejected => Code::Rejected,
-                        CancelCode::UnknownGoal => Code::UnknownGoal,
-                        CancelCode::GoalTerminated => Code::GoalTerminated,
-                    },
-                    goals_canceling: answer
-                        .canceling
-                        .iter()
-                        .map(|&(id, ns)| GoalInfo { goal_id: ros_goal_id(id), stamp: stamp(ns) })
-                        .collect(),
-                };
-                logged(
-                    &ros,
-                    "answering a cancel request",
-                    out.moves[uav].send_cancel_response(req_id, response),
-                );
-                publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
-            }
-        }
-
-        // The bubble services.
-        while let Ok(Some((req_id, request))) = delete_server.receive_request() {
-            idle = false;
-            let response = match protocol.handle_delete_model(&request.name) {
-                Ok(status_message) => DeleteModel_Response { success: true, status_message },
-                Err(status_message) => DeleteModel_Response { success: false, status_message },
-            };
-            logged(&ros, "answering /delete_model", delete_server.send_response(req_id, response));
-            publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
-        }
-        while let Ok(Some((req_id, request))) = add_server.receive_request() {
-            idle = false;
-            let position =
-                request.has_position.then_some([request.position.x, request.position.y, request.position.z]);
-            let response = match protocol.handle_add_model(&request.name, position) {
-                Ok(status_message) => AddModel_Response { success: true, status_message },
-                Err(status_message) => AddModel_Response { success: false, status_message },
-            };
-            logged(&ros, "answering /add_model", add_server.send_response(req_id, response));
-            publish_outputs(&ros, &mut protocol, &out, &mut waiting_results);
-        }
-
-        // Lockstep waits for the next goals as long as it takes; say so.
-        match (protocol.waiting_for_goals(), waiting_since) {
-            (Some(w), Some((since_w, since))) if w == since_w => {
-                if since.elapsed() > Duration::from_secs(5) {
-                    ros.log(
-                        LogLevel::Warn,
-                        &format!("lockstep: waiting for UAV {}'s next goal at t = {:.2} s", w.1, w.0),
-                    );
-                    waiting_since = Some((w, Instant::now()));
+                    Err(e) => dropped(ros, &format!("result request for UAV {uav}"), e),
+                },
+                Some((uav, request)) = cancels.next() => match request {
+                    Ok((req_id, request)) => {
+                        let Some(target) = cancel_request_goal(&request) else {
+                            ros.log(LogLevel::Warn, &format!("dropped a cancel request for UAV {uav}: not decodable"));
+                            continue;
+                        };
+                        let response = cancel_response(protocol.handle_cancel(uav, target));
+                        logged(ros, "answering a cancel request", out.moves[uav].send_cancel_response(req_id, response));
+                    }
+                    Err(e) => dropped(ros, &format!("cancel request for UAV {uav}"), e),
+                },
+                Some(request) = deletes.next() => match request {
+                    Ok((req_id, request)) => {
+                        let response = match protocol.handle_delete_model(&request.name) {
+                            Ok(status_message) => DeleteModel_Response { success: true, status_message },
+                            Err(status_message) => DeleteModel_Response { success: false, status_message },
+                        };
+                        logged(ros, "answering /delete_model", delete_server.send_response(req_id, response));
+                    }
+                    Err(e) => dropped(ros, "/delete_model request", e),
+                },
+                Some(request) = adds.next() => match request {
+                    Ok((req_id, request)) => {
+                        let position = request
+                            .has_position
+                            .then_some([request.position.x, request.position.y, request.position.z]);
+                        let response = match protocol.handle_add_model(&request.name, position) {
+                            Ok(status_message) => AddModel_Response { success: true, status_message },
+                            Err(status_message) => AddModel_Response { success: false, status_message },
+                        };
+                        logged(ros, "answering /add_model", add_server.send_response(req_id, response));
+                    }
+                    Err(e) => dropped(ros, "/add_model request", e),
+                },
+                _ = waiting_report.tick(), if protocol.waiting_for_goals().is_some() => {
+                    let w = protocol.waiting_for_goals();
+                    if let Some((t, uav)) = w.filter(|_| w == waited_for) {
+                        ros.log(LogLevel::Warn, &format!("lockstep: waiting for UAV {uav}'s next goal at t = {t:.2} s"));
+                    }
+                    waited_for = w;
                 }
             }
-            (w, _) => waiting_since = w.map(|w| (w, Instant::now())),
+            publish_outputs(ros, &mut protocol, &out, &mut waiting_results);
         }
-        if idle {
-            std::thread::sleep(Duration::from_micros(500));
-        }
+    })?
+}
+
+/// Logs a request that could not be read: the node goes on.
+fn dropped(ros: &RosNode, what: &str, e: ros2_client::ReadError) {
+    ros.log(LogLevel::Warn, &format!("dropped a malformed {what}: {e:?}"));
+}
+
+/// A cancel answer as the action protocol's response.
+fn cancel_response(answer: perpetua_world::CancelAnswer) -> ros2_client::action_msgs::CancelGoalResponse {
+    use ros2_client::action_msgs::{CancelGoalResponse, CancelGoalResponseEnum as Code};
+    CancelGoalResponse {
+        return_code: match answer.code {
+            CancelCode::None => Code::None,
+            CancelCode::Rejected => Code::Rejected,
+            CancelCode::UnknownGoal => Code::UnknownGoal,
+            CancelCode::GoalTerminated => Code::GoalTerminated,
+        },
+        goals_canceling: answer
+            .canceling
+            .iter()
+            .map(|&(id, ns)| GoalInfo { goal_id: ros_goal_id(id), stamp: stamp(ns) })
+            .collect(),
     }
 }
 

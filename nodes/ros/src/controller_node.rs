@@ -4,7 +4,11 @@
 //! result (the reward credited and the state reached) and publishes its
 //! learning telemetry once per decision.
 
-use std::time::{Duration, Instant};
+use std::future::Future;
+use std::pin::Pin;
+use std::time::Duration;
+
+use futures::StreamExt as _;
 
 use anyhow::{anyhow, bail};
 use perpetua_agent::{Algorithm, Controller, ControllerOptions, ControllerOutput, ControllerProtocol};
@@ -14,13 +18,14 @@ use perpetua_msgs::ros2::action_type_name;
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_world::{Grid, StateSpace, StateUpdate};
 use ros2_client::action::{ActionClientQosPolicies, GoalId};
+use ros2_client::action_msgs::GoalStatusEnum;
 use ros2_client::log::LogLevel;
-use ros2_client::{ParameterValue as P, RmwRequestId};
+use ros2_client::ParameterValue as P;
 
 use crate::graph::{
     latched_qos, point3, seconds, state_of_message, state_topic, stream_qos, uav_topic, EVENT_DEPTH,
 };
-use crate::runtime::{ParamSpec, RosNode};
+use crate::runtime::{self, ParamSpec, RosNode};
 use crate::{config_params, load_config, service_mapping};
 
 /// The parameters of a controller.
@@ -46,16 +51,6 @@ pub fn params() -> Vec<ParamSpec> {
 }
 
 type MoveClient = ros2_client::action::ActionClient<Move_Goal, Move_Result, Move_Feedback>;
-
-/// Where the goal is on the wire.
-enum InFlight {
-    /// Nothing sent.
-    None,
-    /// The goal was sent; waiting for its answer.
-    Sent { request: RmwRequestId, goal: GoalId, at: Instant },
-    /// Accepted; the result was requested.
-    Running { request: RmwRequestId },
-}
 
 /// A state message as the protocol takes it, or why it is malformed.
 fn update_of_message(
@@ -127,101 +122,175 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     )?;
     ros.log(LogLevel::Info, &format!("UAV {uav}, algorithm {algorithm}"));
 
-    let take_states = |protocol: &mut ControllerProtocol| {
-        let mut any = false;
-        for (j, sub) in state_subs.iter().enumerate() {
-            any |= ros.take_all(sub, &format!("state of UAV {j}"), |m| {
-                let update = update_of_message(&grid, &space, bubbles, &m)?;
-                if update.uav != j {
-                    return Err(format!("uav_id {} on the topic of UAV {j}", update.uav));
-                }
-                protocol.handle_state(update);
-                Ok(())
-            });
+    let mut spinner_stopped = ros.spinner_stopped();
+    let ros = &ros;
+    // A state that arrived is handed to the protocol; a malformed one is
+    // dropped with a warning.
+    let apply_state = |protocol: &mut ControllerProtocol, j: usize, m: UavStateMsg| {
+        let update = update_of_message(&grid, &space, bubbles, &m)?;
+        if update.uav != j {
+            return Err(format!("uav_id {} on the topic of UAV {j}", update.uav));
         }
-        any
+        protocol.handle_state(update);
+        Ok(())
     };
-    let mut in_flight = InFlight::None;
-    loop {
-        let mut idle = !take_states(&mut protocol);
-        while let Ok(Some((c, _))) = clock_sub.take() {
-            idle = false;
-            protocol.handle_timeout(seconds(&c.clock));
+    runtime::block_on(async {
+        // Goals go out once the action's goal and result services have
+        // matched (a first request into an unmatched service is lost).
+        tokio::select! {
+            _ = futures::future::join(
+                client.goal_client().wait_for_service(&ros.node),
+                client.result_client().wait_for_service(&ros.node),
+            ) => {}
+            why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
         }
-        match &in_flight {
-            InFlight::None => {}
-            InFlight::Sent { request, goal, at } => match client.receive_goal_response(*request) {
-                Ok(Some(response)) => {
-                    idle = false;
-                    let goal = *goal;
-                    protocol.handle_goal_response(response.accepted);
-                    in_flight = if response.accepted {
-                        let request =
-                            client.request_result(goal).map_err(|e| anyhow!("requesting a result: {e:?}"))?;
-                        InFlight::Running { request }
-                    } else {
-                        InFlight::None
-                    };
+        let mut states = runtime::indexed_samples(&state_subs);
+        let mut clock = clock_sub.async_stream().boxed_local();
+        let mut in_flight = InFlight::None;
+        loop {
+            // A goal that gets no answer at all is lost on the way: a
+            // transport failure, not a timeout of the episode's simulated
+            // time.
+            let answer_deadline = match &in_flight {
+                InFlight::Sent { at, .. } => Some(*at + GOAL_ANSWER_TIMEOUT),
+                _ => None,
+            };
+            tokio::select! {
+                why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
+                Some((j, sample)) = states.next() => {
+                    ros.accept_sample(sample, &format!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
                 }
-                Ok(None) if at.elapsed() > Duration::from_secs(5) => {
-                    // A transport failure (the goal or its answer lost), not a
-                    // timeout of the episode's simulated time.
-                    protocol.handle_goal_lost("no answer to a move goal in 5 s of wall time");
-                    in_flight = InFlight::None;
+                Some(sample) = clock.next() => {
+                    ros.accept_sample(sample, "/clock", |c| {
+                        protocol.handle_timeout(seconds(&c.clock));
+                        Ok(())
+                    });
                 }
-                Ok(None) => {}
-                Err(e) => bail!("reading a goal response: {e:?}"),
-            },
-            InFlight::Running { request } => match client.receive_result(*request) {
-                Ok(Some((_status, result))) => {
-                    idle = false;
-                    in_flight = InFlight::None;
-                    // The action server publishes another UAV's new target
-                    // before it releases the result that lets this one
-                    // decide: take what came in meanwhile.
-                    take_states(&mut protocol);
-                    match state_of_message(&grid, bubbles, &result.state) {
-                        Ok(reached) => protocol.handle_result(
-                            result.reward,
-                            reached,
-                            seconds(&result.state.header.stamp),
-                        ),
-                        Err(why) => {
-                            protocol.handle_goal_lost(&format!("dropped a malformed move result: {why}"))
+                answer = in_flight.answer() => match answer {
+                    Answer::Goal { goal, response } => {
+                        protocol.handle_goal_response(response.accepted);
+                        in_flight = if response.accepted {
+                            InFlight::Running(Box::pin(client.async_request_result(goal)))
+                        } else {
+                            InFlight::None
+                        };
+                    }
+                    Answer::Result(result) => {
+                        in_flight = InFlight::None;
+                        // The action server publishes another UAV's new
+                        // target before it releases the result that lets this
+                        // one decide: take what came in meanwhile.
+                        for (j, sub) in state_subs.iter().enumerate() {
+                            ros.take_waiting(sub, &format!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
+                        }
+                        match state_of_message(&grid, bubbles, &result.state) {
+                            Ok(reached) => protocol.handle_result(
+                                result.reward,
+                                reached,
+                                seconds(&result.state.header.stamp),
+                            ),
+                            Err(why) => {
+                                protocol.handle_goal_lost(&format!("dropped a malformed move result: {why}"))
+                            }
                         }
                     }
-                }
-                Ok(None) => {}
-                Err(e) => bail!("reading a move result: {e:?}"),
-            },
-        }
-        while let Some(out) = protocol.poll_output() {
-            idle = false;
-            match out {
-                ControllerOutput::SendGoal { mv } => {
-                    let goal = Move_Goal { r#move: mv.name().to_owned(), ..Default::default() };
-                    let (request, goal) =
-                        client.send_goal(goal).map_err(|e| anyhow!("sending a move goal: {e:?}"))?;
-                    in_flight = InFlight::Sent { request, goal, at: Instant::now() };
-                }
-                ControllerOutput::Telemetry { t, decision, state_index } => {
-                    let msg = perpetua_graph::messages::telemetry_message(
-                        uav,
-                        algorithm,
-                        &decision,
-                        protocol.controller().telemetry(),
-                        t,
-                        state_index,
-                    );
-                    if let Err(e) = telemetry_pub.publish(msg) {
-                        ros.log(LogLevel::Warn, &format!("publishing telemetry failed: {e:?}"));
+                    Answer::Failed(why) => {
+                        in_flight = InFlight::None;
+                        protocol.handle_goal_lost(&why);
                     }
+                },
+                _ = tokio::time::sleep_until(answer_deadline.unwrap_or_else(far_future)), if answer_deadline.is_some() => {
+                    in_flight = InFlight::None;
+                    protocol.handle_goal_lost(&format!(
+                        "no answer to a move goal in {} s of wall time",
+                        GOAL_ANSWER_TIMEOUT.as_secs()
+                    ));
                 }
-                ControllerOutput::Log { severity, message } => ros.log_severity(severity, &message),
+            }
+            while let Some(out) = protocol.poll_output() {
+                match out {
+                    ControllerOutput::SendGoal { mv } => {
+                        let goal = Move_Goal { r#move: mv.name().to_owned(), ..Default::default() };
+                        in_flight = InFlight::Sent {
+                            answer: Box::pin(client.async_send_goal(goal)),
+                            at: tokio::time::Instant::now(),
+                        };
+                    }
+                    ControllerOutput::Telemetry { t, decision, state_index } => {
+                        let msg = perpetua_graph::messages::telemetry_message(
+                            uav,
+                            algorithm,
+                            &decision,
+                            protocol.controller().telemetry(),
+                            t,
+                            state_index,
+                        );
+                        if let Err(e) = telemetry_pub.publish(msg) {
+                            ros.log(LogLevel::Warn, &format!("publishing telemetry failed: {e:?}"));
+                        }
+                    }
+                    ControllerOutput::Log { severity, message } => ros.log_severity(severity, &message),
+                }
             }
         }
-        if idle {
-            std::thread::sleep(Duration::from_micros(500));
+    })?
+}
+
+/// How long a goal may go without any answer before it counts as lost.
+const GOAL_ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// A deadline for a disabled timer branch (never awaited).
+fn far_future() -> tokio::time::Instant {
+    tokio::time::Instant::now() + Duration::from_secs(86_400)
+}
+
+type GoalAnswer<'a> = Pin<
+    Box<
+        dyn Future<
+                Output = Result<
+                    (GoalId, ros2_client::action::SendGoalResponse),
+                    ros2_client::service::CallServiceError<()>,
+                >,
+            > + 'a,
+    >,
+>;
+type ResultAnswer<'a> = Pin<
+    Box<
+        dyn Future<Output = Result<(GoalStatusEnum, Move_Result), ros2_client::service::CallServiceError<()>>>
+            + 'a,
+    >,
+>;
+
+/// Where the goal is on the wire: the answer awaited.
+enum InFlight<'a> {
+    /// Nothing sent.
+    None,
+    /// The goal was sent at `at`; waiting for its answer.
+    Sent { answer: GoalAnswer<'a>, at: tokio::time::Instant },
+    /// Accepted; waiting for the result.
+    Running(ResultAnswer<'a>),
+}
+
+/// What came back for the goal in flight.
+enum Answer {
+    Goal { goal: GoalId, response: ros2_client::action::SendGoalResponse },
+    Result(Move_Result),
+    Failed(String),
+}
+
+impl InFlight<'_> {
+    /// The next answer; pending for ever when nothing is in flight.
+    async fn answer(&mut self) -> Answer {
+        match self {
+            InFlight::None => std::future::pending().await,
+            InFlight::Sent { answer, .. } => match answer.await {
+                Ok((goal, response)) => Answer::Goal { goal, response },
+                Err(e) => Answer::Failed(format!("sending a move goal failed: {e:?}")),
+            },
+            InFlight::Running(result) => match result.await {
+                Ok((_status, result)) => Answer::Result(result),
+                Err(e) => Answer::Failed(format!("reading a move result failed: {e:?}")),
+            },
         }
     }
 }

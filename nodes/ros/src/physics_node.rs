@@ -2,7 +2,9 @@
 //! UAV's setpoint, publishes each UAV's pose and `/clock`, paced at a
 //! real-time factor, or stepping to each time of an external `/clock`.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use futures::StreamExt as _;
 
 use anyhow::{bail, Context as _};
 use nalgebra::Point3;
@@ -15,7 +17,7 @@ use ros2_client::log::LogLevel;
 use ros2_client::ParameterValue as P;
 
 use crate::graph::{latched_qos, point3, seconds, stream_qos, time, uav_topic};
-use crate::runtime::{ParamSpec, RosNode};
+use crate::runtime::{self, ParamSpec, RosNode};
 use crate::{config_params, load_config};
 
 /// The parameters of the physics node.
@@ -118,6 +120,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         &format!("{n} UAVs, dt {dt} s, clock {}", if external { "external" } else { "internal" }),
     );
 
+    let mut spinner_stopped = ros.spinner_stopped();
+    let mut parameter_sets = ros.parameter_sets();
     let publish_poses = |protocol: &PhysicsProtocol, t: f64| -> anyhow::Result<()> {
         for (uav, p) in protocol.positions().iter().enumerate() {
             pose_pubs[uav]
@@ -145,79 +149,103 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         }
         Ok(false)
     };
-    // Give the others a moment to match before the first tick, so that the
-    // t = 0 poses are not lost to discovery.
-    std::thread::sleep(Duration::from_millis(500));
-    let start = Instant::now();
-    let now = || start.elapsed().as_secs_f64();
-    protocol.start(now());
-    if publish(&mut protocol)? {
-        return Ok(());
-    }
-    let mut last_activity = Instant::now();
-    let mut rtf_seen = rtf;
-    loop {
-        let mut idle = true;
-        idle &= !drain_setpoints(&ros, &setpoint_subs, &mut protocol);
-        // A run-time set of the factor takes effect at once; a bad one is
-        // said once and the pacing stays as it was.
-        let rtf = ros.f64("real_time_factor");
-        if rtf.to_bits() != rtf_seen.to_bits() {
-            rtf_seen = rtf;
-            if let Err(e) = protocol.set_real_time_factor(now(), rtf) {
-                ros.log(LogLevel::Warn, &format!("parameter 'real_time_factor': {e}"));
+    runtime::block_on(async {
+        // The first tick waits until every pose topic has a reader, so that
+        // the t = 0 poses are not lost to discovery; a followed clock sets
+        // the pace itself.
+        if !external {
+            let readers =
+                futures::future::join_all(pose_pubs.iter().map(|p| p.wait_for_subscription(&ros.node)));
+            tokio::select! {
+                _ = readers => {}
+                why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
             }
         }
-        while let Ok(Some((a, _))) = ack_sub.take() {
-            idle = false;
-            // The setpoints of the goals that tick brought were sent before
-            // its acknowledgement.
-            drain_setpoints(&ros, &setpoint_subs, &mut protocol);
-            protocol.handle_tick_ack(seconds(&a.clock));
-        }
-        if let Some(sub) = &clock_sub {
-            while let Ok(Some((c, _))) = sub.take() {
-                idle = false;
-                protocol.handle_clock(seconds(&c.clock));
-            }
-        }
-        if protocol.poll_timeout().is_some_and(|due| due <= now()) {
-            idle = false;
-            protocol.handle_timeout(now());
-        }
-        // A tick published before the action server matched is lost:
-        // publish it again until it is acknowledged.
-        if let Some(t) =
-            protocol.unacknowledged().filter(|_| last_activity.elapsed() > Duration::from_millis(200))
-        {
-            publish_poses(&protocol, t)?;
-            last_activity = Instant::now();
-        }
-        if publish(&mut protocol).context("publishing the tick")? {
+        let start = tokio::time::Instant::now();
+        let now = || start.elapsed().as_secs_f64();
+        protocol.start(now());
+        if publish(&mut protocol)? {
             return Ok(());
         }
-        if !idle {
-            last_activity = Instant::now();
+        let mut setpoints = runtime::indexed_samples(&setpoint_subs);
+        let mut acks = ack_sub.async_stream().boxed_local();
+        let mut clock = match &clock_sub {
+            Some(sub) => sub.async_stream().boxed_local(),
+            None => futures::stream::pending().boxed_local(),
+        };
+        // A tick published before the action server matched is lost: in
+        // lockstep it is published again until it is acknowledged.
+        let mut resend = tokio::time::interval(Duration::from_millis(200));
+        resend.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut rtf_seen = rtf;
+        loop {
+            let due = protocol.poll_timeout().map(|due| start + Duration::from_secs_f64(due.max(0.0)));
+            tokio::select! {
+                why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
+                Some((uav, sample)) = setpoints.next() => {
+                    ros.accept_sample(sample, &format!("setpoint for UAV {uav}"), |sp| {
+                        protocol.handle_setpoint(uav, point3(&sp.point)).map_err(|e| e.to_string())
+                    });
+                }
+                Some(sample) = acks.next() => {
+                    // The setpoints of the goals that tick brought were
+                    // sent before its acknowledgement.
+                    take_waiting_setpoints(&ros, &setpoint_subs, &mut protocol);
+                    ros.accept_sample(sample, "tick acknowledgement", |a| {
+                        protocol.handle_tick_ack(seconds(&a.clock));
+                        Ok(())
+                    });
+                    resend.reset();
+                }
+                Some(sample) = clock.next() => {
+                    ros.accept_sample(sample, "/clock", |c| {
+                        protocol.handle_clock(seconds(&c.clock));
+                        Ok(())
+                    });
+                }
+                Some((name, value)) = parameter_sets.recv() => {
+                    // A run-time set of the factor takes effect at once; a
+                    // bad one is said and the pacing stays as it was.
+                    if let ("real_time_factor", P::Double(rtf)) = (name.as_str(), value) {
+                        if rtf.to_bits() != rtf_seen.to_bits() {
+                            rtf_seen = rtf;
+                            if let Err(e) = protocol.set_real_time_factor(now(), rtf) {
+                                ros.log(LogLevel::Warn, &format!("parameter 'real_time_factor': {e}"));
+                            }
+                        }
+                    }
+                }
+                _ = tokio::time::sleep_until(due.unwrap_or_else(start_far_future)), if due.is_some() => {
+                    protocol.handle_timeout(now());
+                }
+                _ = resend.tick(), if protocol.unacknowledged().is_some() => {
+                    if let Some(t) = protocol.unacknowledged() {
+                        publish_poses(&protocol, t)?;
+                    }
+                }
+            }
+            if publish(&mut protocol).context("publishing the tick")? {
+                return Ok(());
+            }
         }
-        if idle {
-            let wait = protocol.poll_timeout().map_or(0.0005, |due| (due - now()).clamp(0.0, 0.0005));
-            std::thread::sleep(Duration::from_secs_f64(wait));
-        }
-    }
+    })?
 }
 
-/// Applies every setpoint received; a malformed or non-finite one is
-/// dropped with a warning. Returns whether any arrived.
-fn drain_setpoints(
+/// A deadline for a disabled timer branch (never awaited).
+fn start_far_future() -> tokio::time::Instant {
+    tokio::time::Instant::now() + Duration::from_secs(86_400)
+}
+
+/// Applies every setpoint already received, without waiting; a malformed or
+/// non-finite one is dropped with a warning.
+fn take_waiting_setpoints(
     ros: &RosNode,
     subs: &[ros2_client::Subscription<PointStamped>],
     protocol: &mut PhysicsProtocol,
-) -> bool {
-    let mut any = false;
+) {
     for (uav, sub) in subs.iter().enumerate() {
-        any |= ros.take_all(sub, &format!("setpoint for UAV {uav}"), |sp| {
+        ros.take_waiting(sub, &format!("setpoint for UAV {uav}"), |sp| {
             protocol.handle_setpoint(uav, point3(&sp.point)).map_err(|e| e.to_string())
         });
     }
-    any
 }

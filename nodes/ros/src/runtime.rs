@@ -4,12 +4,15 @@
 //! settable through the parameter services with the same checks,
 //! remapping, ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, logging to
 //! /rosout and stderr, and the spinner running on a thread of its own.
+//! The node programs are tokio tasks: `block_on` runs one, `spinner_stopped`
+//! and `parameter_sets` are events they wait on beside their topics.
 
 use std::collections::BTreeMap;
 use std::net::Ipv4Addr;
 use std::sync::Arc;
 
 use anyhow::{anyhow, bail, Context as _};
+use futures::{Stream, StreamExt as _};
 use perpetua_msgs::ros2::message_type_name;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::log::LogLevel;
@@ -172,6 +175,28 @@ pub struct RosNode {
     /// The node's fully qualified name.
     pub fqn: String,
     declared: Arc<BTreeMap<String, ParameterValue>>,
+    spinner_stopped: Option<tokio::sync::oneshot::Receiver<String>>,
+    parameter_sets: Option<tokio::sync::mpsc::UnboundedReceiver<(String, ParameterValue)>>,
+}
+
+/// Runs a node program's future on a tokio runtime of one thread (the
+/// spinner and RustDDS have threads of their own).
+pub fn block_on<F: std::future::Future>(future: F) -> anyhow::Result<F::Output> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()
+        .context("starting the tokio runtime")?;
+    Ok(runtime.block_on(future))
+}
+
+/// The samples of several subscriptions as one stream, each with the index
+/// of its subscription (a UAV's id for per-UAV topics).
+pub fn indexed_samples<'a, M: serde::de::DeserializeOwned + 'static>(
+    subs: &'a [ros2_client::Subscription<M>],
+) -> impl Stream<Item = (usize, ros2_client::ReadResult<(M, ros2_client::MessageInfo)>)> + Unpin + 'a {
+    futures::stream::select_all(
+        subs.iter().enumerate().map(|(i, s)| s.async_stream().map(move |r| (i, r)).boxed_local()),
+    )
 }
 
 impl RosNode {
@@ -220,6 +245,12 @@ impl RosNode {
         for (k, v) in declared.iter() {
             options = options.declare_parameter(k, v.clone());
         }
+        let (set_tx, set_rx) = tokio::sync::mpsc::unbounded_channel();
+        options = options.parameter_set_action(Box::new(move |name: &str, value: &ParameterValue| {
+            // The node program may be gone already; nothing to tell then.
+            let _ = set_tx.send((name.to_owned(), value.clone()));
+            Ok(())
+        }));
         let types = declared.clone();
         options =
             options.parameter_validator(Box::new(move |name: &str, value: &ParameterValue| {
@@ -237,15 +268,39 @@ impl RosNode {
             NodeName::new(names.namespace(), &name).map_err(|e| anyhow!("bad node name '{name}': {e:?}"))?;
         let mut node = context()?.new_node(node_name, options).context("creating the node")?;
         let spinner = node.spinner().context("starting the spinner")?;
+        let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel();
         std::thread::Builder::new()
             .name("ros2-spinner".into())
             .spawn(move || {
-                if let Err(e) = smol::block_on(spinner.spin()) {
-                    eprintln!("spinner stopped: {e:?}");
-                }
+                let why = match smol::block_on(spinner.spin()) {
+                    Ok(()) => "it returned".to_owned(),
+                    Err(e) => format!("{e:?}"),
+                };
+                let _ = stopped_tx.send(why);
             })
             .context("spawning the spinner thread")?;
-        Ok(Self { node, names, fqn, declared })
+        Ok(Self {
+            node,
+            names,
+            fqn,
+            declared,
+            spinner_stopped: Some(stopped_rx),
+            parameter_sets: Some(set_rx),
+        })
+    }
+
+    /// Resolves with the reason once the spinner has stopped (the node
+    /// then serves no parameters, graph events or sim time: it must stop).
+    /// Taken once, by the node program's event loop.
+    pub fn spinner_stopped(&mut self) -> impl std::future::Future<Output = String> + Unpin {
+        let rx = self.spinner_stopped.take().expect("spinner_stopped is taken once");
+        Box::pin(async move { rx.await.unwrap_or_else(|_| "its thread ended".to_owned()) })
+    }
+
+    /// Every parameter set (name and value, at start and through the
+    /// parameter services, after its checks passed), in order. Taken once.
+    pub fn parameter_sets(&mut self) -> tokio::sync::mpsc::UnboundedReceiver<(String, ParameterValue)> {
+        self.parameter_sets.take().expect("parameter_sets is taken once")
     }
 
     /// A parameter's current value (as set at start or through the
@@ -324,11 +379,29 @@ impl RosNode {
         Ok(self.node.create_subscription::<M>(&topic, None)?)
     }
 
-    /// Takes every sample waiting on `sub` and hands it to `accept`, which
-    /// says why a sample is unusable (`Err`); an unusable or undecodable
-    /// sample is dropped with a warning about `what`, and the node keeps
-    /// running. Returns whether any sample arrived.
-    pub fn take_all<M: serde::de::DeserializeOwned + 'static>(
+    /// Hands a received sample to `accept`, which says why a sample is
+    /// unusable (`Err`); an unusable or undecodable sample is dropped with a
+    /// warning about `what`, and the node keeps running.
+    pub fn accept_sample<M>(
+        &self,
+        sample: ros2_client::ReadResult<(M, ros2_client::MessageInfo)>,
+        what: &str,
+        accept: impl FnOnce(M) -> Result<(), String>,
+    ) {
+        let why = match sample {
+            Ok((m, _)) => match accept(m) {
+                Ok(()) => return,
+                Err(why) => why,
+            },
+            Err(e) => format!("{e:?}"),
+        };
+        self.log(LogLevel::Warn, &format!("dropped a malformed {what}: {why}"));
+    }
+
+    /// Takes every sample already waiting on `sub` (without waiting) and
+    /// hands each to `accept` as `accept_sample` does. Returns whether any
+    /// arrived.
+    pub fn take_waiting<M: serde::de::DeserializeOwned + 'static>(
         &self,
         sub: &ros2_client::Subscription<M>,
         what: &str,
@@ -337,15 +410,13 @@ impl RosNode {
         let mut any = false;
         loop {
             match sub.take() {
-                Ok(Some((m, _))) => {
+                Ok(Some(sample)) => {
                     any = true;
-                    if let Err(why) = accept(m) {
-                        self.log(LogLevel::Warn, &format!("dropped a malformed {what}: {why}"));
-                    }
+                    self.accept_sample(Ok(sample), what, &mut accept);
                 }
                 Ok(None) => return any,
                 Err(e) => {
-                    self.log(LogLevel::Warn, &format!("dropped a malformed {what}: {e:?}"));
+                    self.accept_sample::<M>(Err(e), what, |_| Ok(()));
                     return true;
                 }
             }
