@@ -6,7 +6,7 @@
 
 use std::hint::black_box;
 use std::rc::Rc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use clap::Args;
 use nalgebra::Point3;
@@ -250,31 +250,83 @@ fn bags(config: &Config, repeats: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The graph over DDS: real-time factors and latency.
+/// The graph over DDS: the baseline round trip, latency, real-time
+/// factors and lockstep against the in-process decisions, and an idle
+/// node's CPU.
 fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
     use crate::launch::{
         node_commands, spawn, stop_all, stop_flag, supervise, world_file_arg, Episode, Pacing,
     };
     use perpetua_engine::{run_episode, EpisodeSpec};
+    use perpetua_ros::bench::{cpu_time, round_trip, setpoint_to_state, Latencies};
     use perpetua_ros::observer::EpisodeWatcher;
 
     let stop = stop_flag()?;
     let domain = perpetua_ros::runtime::domain_id_from_env()?;
     let world_file = world_file_arg(&args.config)?;
-    let sim_s = 20.0;
-    let mut c = config.clone();
-    c.duration_s = sim_s;
-    let spec = EpisodeSpec { algorithm: Algorithm::QHtn, starts: c.start_sets()[0].clone() };
-    let inproc = run_episode(&c, spec.clone());
-    let inproc_decisions: u64 = inproc.last().uavs.iter().map(|u| u.decisions).sum();
-    println!("perpetua bench --dds: {sim_s} s episodes of q_htn from start set 0, ROS_DOMAIN_ID {domain}, loopback\n");
-    println!("| pacing | wall s | sim s / wall s | decisions (DDS) | decisions (in-process) | ratio | pops (DDS / in-process) |");
-    println!("|---|---|---|---|---|---|---|");
-    let pacings = [1.0, 5.0, 10.0, 20.0, 50.0, 100.0]
-        .map(Pacing::RealTime)
+    println!("perpetua bench --dds: ROS_DOMAIN_ID {domain}, loopback\n");
+    let quantiles = |l: &Latencies| {
+        format!(
+            "p50 {:.0} us, p90 {:.0} us, p99 {:.0} us, max {:.0} us",
+            l.quantile(0.5),
+            l.quantile(0.9),
+            l.quantile(0.99),
+            l.quantile(1.0)
+        )
+    };
+
+    // The baseline: a bare ros2-client round trip, in this run.
+    let rtt = round_trip(domain, 1000)?;
+    println!(
+        "ros2-client round trip (2 hops, echo on its own participant), 1000 samples: {}",
+        quantiles(&rtt)
+    );
+
+    // Latency: the physics follows this process's clock; the action server
+    // publishes every tick's state.
+    let world = if world_file.is_empty() { String::new() } else { world_file.clone() };
+    let ros_args = |extra: &[&str]| -> Vec<String> {
+        let mut v = vec!["--ros-args".to_owned(), "-p".into(), format!("world_file:='{world}'")];
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let cmds = vec![
+        (
+            "action_server".to_owned(),
+            "action_server".to_owned(),
+            ros_args(&["-p", "uavs:=1", "-p", "state_period_s:=0.0"]),
+        ),
+        (
+            "physics".to_owned(),
+            "physics".to_owned(),
+            ros_args(&["-p", "starts:=[-2.0, 1.0, 2.0]", "-p", "clock_source:=external"]),
+        ),
+    ];
+    let mut nodes = spawn(&cmds, Some(domain), true)?;
+    let result = setpoint_to_state(domain, config.physics.dt, 1000);
+    stop_all(&mut nodes);
+    let latency = result?;
+    println!(
+        "setpoint -> state (3 hops: clock -> physics -> pose -> action server -> state), 1000 samples: {}; \
+         p50 = {:.2} x the round trip's",
+        quantiles(&latency),
+        latency.quantile(0.5) / rtt.quantile(0.5)
+    );
+
+    // Pacing: the graph's decisions against the in-process engine's.
+    println!("\nq_htn from start set 0; wall time from the first state to the physics' exit:\n");
+    println!("| pacing | sim s | wall s | sim s / wall s | decisions (DDS) | decisions (in-process) | ratio | pops (DDS / in-process) |");
+    println!("|---|---|---|---|---|---|---|---|");
+    let rows = [1.0, 5.0, 10.0, 20.0, 50.0, 100.0]
+        .map(|x| (Pacing::RealTime(x), 20.0))
         .into_iter()
-        .chain([Pacing::RealTime(0.0), Pacing::Lockstep]);
-    for pacing in pacings {
+        .chain([(Pacing::RealTime(0.0), 200.0), (Pacing::Lockstep, 200.0)]);
+    for (pacing, sim_s) in rows {
+        let mut c = config.clone();
+        c.duration_s = sim_s;
+        let spec = EpisodeSpec { algorithm: Algorithm::QHtn, starts: c.start_sets()[0].clone() };
+        let inproc = run_episode(&c, spec.clone());
+        let inproc_decisions: u64 = inproc.last().uavs.iter().map(|u| u.decisions).sum();
         let mut watcher = EpisodeWatcher::new(domain, spec.starts.len())?;
         let episode = Episode {
             config: &c,
@@ -286,17 +338,16 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
             service_mapping: "enhanced".into(),
         };
         let mut nodes = spawn(&node_commands(&episode), Some(domain), true)?;
-        // The physics waits 0.5 s for matching before its first tick.
-        let started = Instant::now();
         let outcome = supervise(&mut nodes, &stop, || {
             watcher.poll();
         });
-        let wall = started.elapsed().as_secs_f64() - 0.5;
+        let ended = Instant::now();
         watcher.drain(std::time::Duration::from_millis(300), std::time::Duration::from_secs(3));
         stop_all(&mut nodes);
         if !outcome? {
             return Ok(());
         }
+        let wall = watcher.first_state().map_or(f64::NAN, |t| ended.duration_since(t).as_secs_f64());
         let r = watcher.result(&c, spec.clone());
         let decisions: u64 = r.last().uavs.iter().map(|u| u.decisions).sum();
         let label = match pacing {
@@ -305,7 +356,7 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
             Pacing::Lockstep => "lockstep".to_owned(),
         };
         println!(
-            "| {label} | {wall:.2} | {:.1} | {decisions} | {inproc_decisions} | {:.2} | {} / {} |",
+            "| {label} | {sim_s} | {wall:.2} | {:.1} | {decisions} | {inproc_decisions} | {:.2} | {} / {} |",
             sim_s / wall,
             decisions as f64 / inproc_decisions as f64,
             r.pops_sum(),
@@ -313,43 +364,44 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         );
     }
 
-    // Latency: the physics follows this process's clock; the action server
-    // publishes every tick's state.
-    let world = if world_file.is_empty() { String::new() } else { world_file.clone() };
-    let physics = vec![
-        "--ros-args".to_owned(),
-        "-p".into(),
-        format!("world_file:='{world}'"),
-        "-p".into(),
-        "starts:=[-2.0, 1.0, 2.0]".into(),
-        "-p".into(),
-        "clock_source:=external".into(),
-    ];
-    let server = vec![
-        "--ros-args".to_owned(),
-        "-p".into(),
-        format!("world_file:='{world}'"),
-        "-p".into(),
-        "uavs:=1".into(),
-        "-p".into(),
-        "state_period_s:=0.0".into(),
-    ];
-    let cmds = vec![
-        ("action_server".to_owned(), "action_server".to_owned(), server),
-        ("physics".to_owned(), "physics".to_owned(), physics),
-    ];
+    // An idle graph: the action server and the physics at real time with no
+    // controller, so no goal.
+    let idle_s = 10.0;
+    let mut c = config.clone();
+    c.duration_s = 0.0;
+    let starts = c.start_sets()[0].clone();
+    let episode = Episode {
+        config: &c,
+        world_file: world_file.clone(),
+        sets: args.config.set.clone(),
+        algorithm: Algorithm::QHtn,
+        starts: &starts,
+        pacing: Pacing::RealTime(1.0),
+        service_mapping: "enhanced".into(),
+    };
+    let cmds: Vec<_> =
+        node_commands(&episode).into_iter().filter(|(_, program, _)| program != "uav_controller").collect();
+    let mut watcher = EpisodeWatcher::new(domain, starts.len())?;
     let mut nodes = spawn(&cmds, Some(domain), true)?;
-    let result = perpetua_ros::bench::setpoint_to_state(domain, config.physics.dt, 1000);
+    let warmed = Instant::now();
+    while watcher.first_state().is_none() && warmed.elapsed() < Duration::from_secs(10) {
+        watcher.poll();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let pids: Vec<(String, u32)> = nodes.iter().map(|n| (n.name().to_owned(), n.pid())).collect();
+    let before: Vec<Duration> = pids.iter().map(|(_, pid)| cpu_time(*pid)).collect::<Result<_, _>>()?;
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs_f64(idle_s) && !stop.load(std::sync::atomic::Ordering::SeqCst)
+    {
+        watcher.poll();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let after: Vec<Duration> = pids.iter().map(|(_, pid)| cpu_time(*pid)).collect::<Result<_, _>>()?;
     stop_all(&mut nodes);
-    let l = result?;
-    println!(
-        "\nLatency from a setpoint (and its tick's /clock) to the state update it causes, through the physics and \
-         the action server processes, {} samples: p50 {:.0} us, p90 {:.0} us, p99 {:.0} us, max {:.0} us",
-        l.0.len(),
-        l.quantile(0.5),
-        l.quantile(0.9),
-        l.quantile(0.99),
-        l.quantile(1.0)
-    );
+    println!("\nIdle: the action server and the physics at real-time factor 1, no controller (no goal), {wall:.1} s:");
+    for (((name, _), b), a) in pids.iter().zip(&before).zip(&after) {
+        println!("- {name}: {:.2}% of a core", (*a - *b).as_secs_f64() / wall * 100.0);
+    }
     Ok(())
 }

@@ -65,6 +65,18 @@ pub(crate) struct Running {
     child: Child,
 }
 
+impl Running {
+    /// The node's name.
+    pub(crate) fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Its process id.
+    pub(crate) fn pid(&self) -> u32 {
+        self.child.id()
+    }
+}
+
 pub(crate) fn stop_all(nodes: &mut [Running]) {
     for n in nodes.iter_mut() {
         if let Ok(None) = n.child.try_wait() {

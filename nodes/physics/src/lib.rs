@@ -8,7 +8,7 @@
 
 pub mod protocol;
 
-pub use protocol::{Pacing, PhysicsInputError, PhysicsOutput, PhysicsProtocol};
+pub use protocol::{Pacing, PhysicsInputError, PhysicsOutput, PhysicsProtocol, RunAhead};
 
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};

@@ -67,6 +67,32 @@ pub enum PhysicsInputError {
     BadFactor(f64),
 }
 
+/// Slack of the run-ahead's move-end test: a tick whose poses are this
+/// close to ending a move waits for its acknowledgement. It covers the
+/// action server's own epsilon and the nanoseconds of a setpoint's stamp;
+/// stopping when no move ends costs one round trip, never a decision.
+const MOVE_END_SLACK: f64 = 1e-6;
+
+/// Lockstep that runs ahead of the acknowledgements where it cannot change
+/// what happens ([`PhysicsProtocol::set_run_ahead`]).
+///
+/// In lockstep the action server's answer to a tick can change the physics
+/// only through setpoints, and it sends those when a move ends (a new goal)
+/// or is canceled. A move ends at the first tick whose pose is within the
+/// way-point tolerance of its setpoint, or when the move timeout has passed
+/// since the setpoint's stamp. So the physics steps on without waiting
+/// while no tick may end a move, and waits for the acknowledgement of the
+/// first tick that may (or of a tick where a UAV has no move): the ticks,
+/// setpoints and decisions are those of per-tick lockstep. `window` bounds
+/// how far it runs past the last acknowledged tick, so that a reader keeping
+/// the last few poses loses none. A cancel from outside the graph takes
+/// effect up to `window` ticks later than in per-tick lockstep.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunAhead {
+    /// At most this many ticks past the last acknowledged one (at least 1).
+    pub window: u64,
+}
+
 /// The physics node's logic: the simulation, its pacing and its duration.
 #[derive(Debug, Clone)]
 pub struct PhysicsProtocol {
@@ -82,6 +108,11 @@ pub struct PhysicsProtocol {
     external_target: f64,
     /// Lockstep: the last tick published is waiting for its acknowledgement.
     awaiting_ack: bool,
+    /// Lockstep running ahead: the window, each UAV's move as its setpoints
+    /// give it (way-point, stamp), the last acknowledged tick.
+    run_ahead: Option<RunAhead>,
+    moves: Vec<Option<(Point3<f64>, f64)>>,
+    acked_tick: Option<u64>,
     outputs: VecDeque<PhysicsOutput>,
 }
 
@@ -98,8 +129,20 @@ impl PhysicsProtocol {
             paced_from: (0.0, 0),
             external_target: 0.0,
             awaiting_ack: false,
+            run_ahead: None,
+            moves: Vec::new(),
+            acked_tick: None,
             outputs: VecDeque::new(),
         }
+    }
+
+    /// In lockstep, step on without waiting for acknowledgements where no
+    /// move can end ([`RunAhead`]). Moves are known from
+    /// [`PhysicsProtocol::handle_setpoint_at`]. Call before `start`.
+    pub fn set_run_ahead(&mut self, run_ahead: RunAhead) {
+        assert!(run_ahead.window >= 1, "a run-ahead window of at least one tick");
+        self.moves = vec![None; self.sim.positions().len()];
+        self.run_ahead = Some(run_ahead);
     }
 
     /// Publishes tick 0 (the start poses); real-time pacing counts from `now`.
@@ -139,6 +182,22 @@ impl PhysicsProtocol {
         (self.pacing == Pacing::Lockstep && self.awaiting_ack).then(|| self.sim.time())
     }
 
+    /// A setpoint as the action server sends it with a move: the way-point
+    /// and the simulated time the move started (its stamp). Running ahead
+    /// in lockstep, the physics tests each tick against this move's end.
+    pub fn handle_setpoint_at(
+        &mut self,
+        uav: usize,
+        p: Point3<f64>,
+        started_at: f64,
+    ) -> Result<(), PhysicsInputError> {
+        self.handle_setpoint(uav, p)?;
+        if let Some(m) = self.moves.get_mut(uav) {
+            *m = Some((p, started_at));
+        }
+        Ok(())
+    }
+
     /// A UAV's new position setpoint (from the action server).
     pub fn handle_setpoint(&mut self, uav: usize, p: Point3<f64>) -> Result<(), PhysicsInputError> {
         let count = self.sim.positions().len();
@@ -157,13 +216,23 @@ impl PhysicsProtocol {
     /// tick may come. An acknowledgement of any other tick is ignored.
     pub fn handle_tick_ack(&mut self, t: f64) {
         let dt = self.sim.params().dt;
-        if self.pacing != Pacing::Lockstep || !self.awaiting_ack || (t - self.sim.time()).abs() >= dt / 4.0 {
+        if self.pacing != Pacing::Lockstep {
+            return;
+        }
+        if self.run_ahead.is_some() {
+            // Any tick up to the current one: it moves the window.
+            let tick = (t / dt).round();
+            if tick >= 0.0 && tick <= self.sim.tick() as f64 && (t - tick * dt).abs() < dt / 4.0 {
+                self.acked_tick = self.acked_tick.max(Some(tick as u64));
+            }
+        }
+        if !self.awaiting_ack || (t - self.sim.time()).abs() >= dt / 4.0 {
             return;
         }
         self.awaiting_ack = false;
         if self.over() {
             self.finish();
-        } else {
+        } else if self.run_ahead.is_none() {
             self.step();
         }
     }
@@ -206,13 +275,43 @@ impl PhysicsProtocol {
                 let ticks = (self.sim.tick() + 1 - self.paced_from.1) as f64;
                 Some(self.paced_from.0 + ticks * dt / factor)
             }
+            // Running ahead: due at once, whatever the driving clock says.
+            Pacing::Lockstep if self.may_run_ahead() => Some(f64::NEG_INFINITY),
             _ => None,
         }
+    }
+
+    /// Lockstep running ahead: whether the next tick may be integrated now.
+    fn may_run_ahead(&self) -> bool {
+        let Some(r) = self.run_ahead else { return false };
+        self.started
+            && !self.finished
+            && !self.awaiting_ack
+            && self.acked_tick.is_some_and(|a| self.sim.tick() < a + r.window)
+    }
+
+    /// Whether the current tick may end a move, or a UAV has none: then the
+    /// action server's answer to it may change the physics.
+    fn may_end_a_move(&self) -> bool {
+        let (p, t) = (self.sim.params(), self.sim.time());
+        self.moves.iter().zip(self.sim.positions()).any(|(m, position)| match m {
+            None => true,
+            Some((target, started_at)) => {
+                (target - position).norm() <= p.waypoint_tolerance + MOVE_END_SLACK
+                    || t - started_at + MOVE_END_SLACK >= p.move_timeout_s
+            }
+        })
     }
 
     /// The driving clock reads `now`: integrate every tick due by then
     /// (one, as fast as possible, with a factor of 0).
     pub fn handle_timeout(&mut self, now: f64) {
+        if self.pacing == Pacing::Lockstep {
+            if self.may_run_ahead() {
+                self.step();
+            }
+            return;
+        }
         let Pacing::RealTime { factor } = self.pacing else { return };
         if factor == 0.0 {
             if self.started && !self.finished {
@@ -254,8 +353,11 @@ impl PhysicsProtocol {
             // Over once the tick after this one would pass the duration.
             Pacing::RealTime { .. } | Pacing::ExternalClock if self.over() => self.finish(),
             // In lockstep only once this tick is acknowledged, so that the
-            // decisions it brings are made.
-            Pacing::Lockstep => self.awaiting_ack = true,
+            // decisions it brings are made; running ahead, the ticks that may
+            // bring none need no acknowledgement (but the last does).
+            Pacing::Lockstep => {
+                self.awaiting_ack = self.run_ahead.is_none() || self.over() || self.may_end_a_move()
+            }
             _ => {}
         }
     }
@@ -309,6 +411,92 @@ mod tests {
         assert!(!p.is_finished());
         p.handle_tick_ack(p.time());
         assert!(matches!(ticks(&mut p)[..], [PhysicsOutput::Finished { .. }]));
+        assert!(p.is_finished());
+    }
+
+    fn run_ahead(window: u64, duration: f64) -> PhysicsProtocol {
+        let mut p = protocol(Pacing::Lockstep, duration);
+        p.set_run_ahead(RunAhead { window });
+        p
+    }
+
+    /// Steps while the protocol says a tick is due at once.
+    fn run_while_due(p: &mut PhysicsProtocol) -> usize {
+        let mut n = 0;
+        while p.poll_timeout() == Some(f64::NEG_INFINITY) {
+            p.handle_timeout(0.0);
+            n += ticks(p).len();
+        }
+        n
+    }
+
+    #[test]
+    fn running_ahead_waits_where_a_uav_has_no_move_and_within_the_window_otherwise() {
+        let mut p = run_ahead(4, 0.0);
+        p.start(0.0);
+        assert_eq!(ticks(&mut p).len(), 1);
+        // No move known: tick 0 waits for its acknowledgement.
+        assert_eq!(p.poll_timeout(), None);
+        assert_eq!(p.unacknowledged(), Some(0.0));
+        // Moves far away (10 m, started at 0): the physics runs 4 ticks past
+        // the last acknowledged one, then waits for the window to move.
+        p.handle_setpoint_at(0, Point3::new(10.0, 0.0, 0.0), 0.0).unwrap();
+        p.handle_setpoint_at(1, Point3::new(11.0, 0.0, 0.0), 0.0).unwrap();
+        p.handle_tick_ack(0.0);
+        assert_eq!(run_while_due(&mut p), 4);
+        assert_eq!(p.sim().tick(), 4);
+        assert_eq!(p.unacknowledged(), None, "nothing to acknowledge again: only the window is full");
+        p.handle_tick_ack(0.04);
+        assert_eq!(run_while_due(&mut p), 2);
+        // An acknowledgement of a tick not yet integrated moves nothing.
+        p.handle_tick_ack(1.0);
+        assert_eq!(run_while_due(&mut p), 0);
+    }
+
+    #[test]
+    fn running_ahead_waits_at_the_first_tick_that_may_end_a_move() {
+        let mut p = run_ahead(1000, 0.0);
+        p.start(0.0);
+        ticks(&mut p);
+        // UAV 1 hovers at its way-point, UAV 0 flies to a neighbour.
+        p.handle_setpoint_at(0, Point3::new(0.0, 1.0, 0.0), 0.0).unwrap();
+        p.handle_setpoint_at(1, Point3::new(1.0, 0.0, 0.0), 0.0).unwrap();
+        p.handle_tick_ack(0.0);
+        assert_eq!(run_while_due(&mut p), 1, "UAV 1 is within the tolerance at once");
+        assert_eq!(p.unacknowledged(), Some(p.time()));
+        p.handle_setpoint_at(1, Point3::new(5.0, 0.0, 0.0), p.time()).unwrap();
+        p.handle_tick_ack(p.time());
+        let n = run_while_due(&mut p);
+        let tolerance = p.sim().params().waypoint_tolerance;
+        let left = (Point3::new(0.0, 1.0, 0.0) - p.positions()[0]).norm();
+        assert!(
+            n > 1 && left <= tolerance + MOVE_END_SLACK,
+            "waits where UAV 0 arrives: {n} ticks, {left} m left"
+        );
+        // The tick before it could not end the move: the physics did not wait
+        // for it (it ran n ticks without an acknowledgement).
+        assert_eq!(p.unacknowledged(), Some(p.time()));
+    }
+
+    #[test]
+    fn running_ahead_waits_when_a_move_times_out_and_for_the_last_tick() {
+        let timeout = PhysicsParams::thesis().move_timeout_s;
+        let mut p = run_ahead(1_000_000, timeout + 1.0);
+        p.start(0.0);
+        ticks(&mut p);
+        // Way-points out of reach: the moves end by their timeout.
+        p.handle_setpoint_at(0, Point3::new(1e6, 0.0, 0.0), 0.0).unwrap();
+        p.handle_setpoint_at(1, Point3::new(1e6, 1.0, 0.0), 0.0).unwrap();
+        p.handle_tick_ack(0.0);
+        run_while_due(&mut p);
+        assert!((p.time() - timeout).abs() < 1e-9, "waits at {} s", p.time());
+        p.handle_setpoint_at(0, Point3::new(1e6, 0.0, 0.0), p.time()).unwrap();
+        p.handle_setpoint_at(1, Point3::new(1e6, 1.0, 0.0), p.time()).unwrap();
+        p.handle_tick_ack(p.time());
+        run_while_due(&mut p);
+        // The last tick of the duration waits too; its acknowledgement ends it.
+        assert!(!p.is_finished());
+        p.handle_tick_ack(p.time());
         assert!(p.is_finished());
     }
 

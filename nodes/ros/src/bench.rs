@@ -1,19 +1,27 @@
-//! Measurements of the graph over DDS for `perpetua bench --dds`: the
-//! latency from a setpoint to the state update it causes, through the
-//! physics and the action server processes.
+//! Measurements of the graph over DDS for `perpetua bench --dds`: a bare
+//! ros2-client round trip (the baseline), the latency from a setpoint to
+//! the state update it causes through the physics and the action server
+//! processes, and the CPU time of a node process.
+//!
+//! The measuring side waits on ros2-client's async streams as the nodes do:
+//! it does not spin, so on a 2-core machine it takes no core from the
+//! processes it measures.
 
+use std::future::Future;
 use std::net::Ipv4Addr;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context as _};
+use futures::StreamExt as _;
 use perpetua_msgs::geometry_msgs::msg::{Point, PointStamped};
 use perpetua_msgs::perpetua_msgs::msg::UavState as UavStateMsg;
 use perpetua_msgs::ros2::message_type_name;
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
-use ros2_client::{Context, Name, NodeName, NodeOptions};
+use ros2_client::{Context, Name, Node, NodeName, NodeOptions};
 
 use crate::graph::{header, latched_qos, seconds, stream_qos, time};
+use crate::runtime;
 
 /// Latencies in microseconds, sorted.
 pub struct Latencies(pub Vec<f64>);
@@ -24,6 +32,103 @@ impl Latencies {
         let i = ((self.0.len() - 1) as f64 * q).round() as usize;
         self.0[i]
     }
+
+    fn sorted(mut v: Vec<f64>) -> Self {
+        v.sort_by(f64::total_cmp);
+        Self(v)
+    }
+}
+
+/// A node of its own participant on `domain`, over loopback.
+fn bench_node(domain: u16, name: &str) -> anyhow::Result<Node> {
+    let dp = DomainParticipantBuilder::new(domain).with_only_networks([Ipv4Addr::LOCALHOST]).build()?;
+    let context = Context::from_domain_participant(dp)?;
+    Ok(context.new_node(
+        NodeName::new("/", name).expect("a valid name"),
+        NodeOptions::new().enable_rosout(false).start_parameter_services(false),
+    )?)
+}
+
+fn name(n: &str) -> Name {
+    Name::parse(n).expect("a valid name")
+}
+
+/// Awaits `f` for at most `secs` seconds.
+async fn within<T>(secs: u64, what: &str, f: impl Future<Output = T>) -> anyhow::Result<T> {
+    tokio::time::timeout(Duration::from_secs(secs), f)
+        .await
+        .map_err(|_| anyhow!("{what}: nothing in {secs} s"))
+}
+
+/// The round trip of a bare ros2-client sample between two participants
+/// on `domain`: this one publishes a `/clock`-sized sample on
+/// `/perpetua_bench/ping`, an echo on a thread of its own (its own
+/// participant and tokio runtime, waiting on the async stream as a node
+/// does) publishes it back on `/perpetua_bench/pong`. Two DDS hops.
+pub fn round_trip(domain: u16, samples: usize) -> anyhow::Result<Latencies> {
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let echo = std::thread::spawn(move || -> anyhow::Result<()> {
+        let mut node = bench_node(domain, "perpetua_bench_echo")?;
+        let t =
+            node.create_topic(&name("/perpetua_bench/ping"), message_type_name::<Clock>(), &stream_qos(10))?;
+        let ping = node.create_subscription::<Clock>(&t, None)?;
+        let t =
+            node.create_topic(&name("/perpetua_bench/pong"), message_type_name::<Clock>(), &stream_qos(10))?;
+        let pong = node.create_publisher::<Clock>(&t, None)?;
+        runtime::block_on(async {
+            let mut pings = ping.async_stream().boxed_local();
+            tokio::pin!(stop_rx);
+            loop {
+                tokio::select! {
+                    _ = &mut stop_rx => return Ok(()),
+                    Some(sample) = pings.next() => {
+                        let (c, _) = sample.map_err(|e| anyhow!("reading a ping: {e:?}"))?;
+                        pong.publish(c).map_err(|e| anyhow!("publishing a pong: {e:?}"))?;
+                    }
+                }
+            }
+        })?
+    });
+    let mut node = bench_node(domain, "perpetua_bench")?;
+    let t =
+        node.create_topic(&name("/perpetua_bench/ping"), message_type_name::<Clock>(), &stream_qos(10))?;
+    let ping = node.create_publisher::<Clock>(&t, None)?;
+    let t =
+        node.create_topic(&name("/perpetua_bench/pong"), message_type_name::<Clock>(), &stream_qos(10))?;
+    let pong = node.create_subscription::<Clock>(&t, None)?;
+    let result = runtime::block_on(async {
+        let mut pongs = pong.async_stream().boxed_local();
+        // Warm up: ping until an answer comes (discovery), then drain.
+        within(30, "the echo's first answer", async {
+            loop {
+                ping.publish(Clock { clock: time(0.0) }).map_err(|e| anyhow!("{e:?}"))?;
+                if tokio::time::timeout(Duration::from_millis(100), pongs.next()).await.is_ok() {
+                    return anyhow::Ok(());
+                }
+            }
+        })
+        .await??;
+        while tokio::time::timeout(Duration::from_millis(200), pongs.next()).await.is_ok() {}
+        let mut latencies = Vec::with_capacity(samples);
+        for k in 1..=samples {
+            let stamp = time(k as f64 * 1e-3);
+            let start = Instant::now();
+            ping.publish(Clock { clock: stamp.clone() }).map_err(|e| anyhow!("{e:?}"))?;
+            within(5, "a pong", async {
+                while let Some(sample) = pongs.next().await {
+                    if sample.is_ok_and(|(c, _)| c.clock == stamp) {
+                        return;
+                    }
+                }
+            })
+            .await?;
+            latencies.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+        anyhow::Ok(Latencies::sorted(latencies))
+    })?;
+    let _ = stop_tx.send(());
+    echo.join().map_err(|_| anyhow!("the echo thread panicked"))??;
+    result
 }
 
 /// With a physics node following this participant's `/clock` and an
@@ -33,11 +138,7 @@ impl Latencies {
 /// arrives (clock -> physics -> pose -> action server -> state: three
 /// processes, three DDS hops).
 pub fn setpoint_to_state(domain: u16, dt: f64, samples: usize) -> anyhow::Result<Latencies> {
-    let dp = DomainParticipantBuilder::new(domain).with_only_networks([Ipv4Addr::LOCALHOST]).build()?;
-    let context = Context::from_domain_participant(dp)?;
-    let mut node =
-        context.new_node(NodeName::new("/", "perpetua_bench").expect("valid"), NodeOptions::new())?;
-    let name = |n: &str| Name::parse(n).expect("valid");
+    let mut node = bench_node(domain, "perpetua_bench")?;
     let t = node.create_topic(&name("/clock"), message_type_name::<Clock>(), &stream_qos(10))?;
     let clock = node.create_publisher::<Clock>(&t, None)?;
     let t =
@@ -45,49 +146,72 @@ pub fn setpoint_to_state(domain: u16, dt: f64, samples: usize) -> anyhow::Result
     let setpoint = node.create_publisher::<PointStamped>(&t, None)?;
     let t = node.create_topic(&name("/uav_0"), message_type_name::<UavStateMsg>(), &latched_qos(1))?;
     let states = node.create_subscription::<UavStateMsg>(&t, Some(stream_qos(100)))?;
+    runtime::block_on(async {
+        let mut states = states.async_stream().boxed_local();
+        // Is `sample` the state of the tick at `t`?
+        let of_tick = |sample: &ros2_client::ReadResult<(UavStateMsg, _)>, t: f64| {
+            sample.as_ref().is_ok_and(|(s, _)| (seconds(&s.header.stamp) - t).abs() < dt / 4.0)
+        };
+        // Warm up: tick until a tick goes all the way round.
+        let mut tick = 1u64;
+        within(30, "a state from the physics and the action server", async {
+            loop {
+                let t = tick as f64 * dt;
+                clock.publish(Clock { clock: time(t) }).map_err(|e| anyhow!("{e:?}"))?;
+                let back = tokio::time::timeout(Duration::from_millis(200), async {
+                    while let Some(s) = states.next().await {
+                        if of_tick(&s, t) {
+                            return;
+                        }
+                    }
+                });
+                if back.await.is_ok() {
+                    return anyhow::Ok(());
+                }
+            }
+        })
+        .await??;
+        let mut latencies = Vec::with_capacity(samples);
+        for k in 0..samples {
+            tick += 1;
+            let t_sim = tick as f64 * dt;
+            let target = if k % 2 == 0 {
+                Point { x: -1.0, y: 1.0, z: 2.0 }
+            } else {
+                Point { x: -2.0, y: 1.0, z: 2.0 }
+            };
+            let start = Instant::now();
+            setpoint
+                .publish(PointStamped { header: header(t_sim), point: target })
+                .map_err(|e| anyhow!("{e:?}"))?;
+            clock.publish(Clock { clock: time(t_sim) }).map_err(|e| anyhow!("{e:?}"))?;
+            within(5, &format!("the state of tick {tick}"), async {
+                while let Some(s) = states.next().await {
+                    if of_tick(&s, t_sim) {
+                        return;
+                    }
+                }
+            })
+            .await?;
+            latencies.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+        anyhow::Ok(Latencies::sorted(latencies))
+    })?
+}
 
-    // Warm up: wait until a tick goes all the way round.
-    let mut tick = 1u64;
-    let deadline = Instant::now() + Duration::from_secs(30);
-    'warm: loop {
-        clock.publish(Clock { clock: time(tick as f64 * dt) }).map_err(|e| anyhow!("{e:?}"))?;
-        let until = Instant::now() + Duration::from_millis(200);
-        while Instant::now() < until {
-            if let Ok(Some((s, _))) = states.take() {
-                if (seconds(&s.header.stamp) - tick as f64 * dt).abs() < dt / 4.0 {
-                    break 'warm;
-                }
-            }
-            std::thread::sleep(Duration::from_micros(200));
-        }
-        if Instant::now() > deadline {
-            return Err(anyhow!("no state came back from the physics and the action server in 30 s"));
-        }
-    }
-    let mut latencies = Vec::with_capacity(samples);
-    for k in 0..samples {
-        tick += 1;
-        let t_sim = tick as f64 * dt;
-        let target =
-            if k % 2 == 0 { Point { x: -1.0, y: 1.0, z: 2.0 } } else { Point { x: -2.0, y: 1.0, z: 2.0 } };
-        let start = Instant::now();
-        setpoint
-            .publish(PointStamped { header: header(t_sim), point: target })
-            .map_err(|e| anyhow!("{e:?}"))?;
-        clock.publish(Clock { clock: time(t_sim) }).map_err(|e| anyhow!("{e:?}"))?;
-        let give_up = start + Duration::from_secs(5);
-        loop {
-            match states.take().context("reading a state")? {
-                Some((s, _)) if (seconds(&s.header.stamp) - t_sim).abs() < dt / 4.0 => break,
-                Some(_) => {}
-                None if Instant::now() > give_up => {
-                    return Err(anyhow!("tick {tick} did not come back in 5 s"))
-                }
-                None => std::hint::spin_loop(),
-            }
-        }
-        latencies.push(start.elapsed().as_secs_f64() * 1e6);
-    }
-    latencies.sort_by(f64::total_cmp);
-    Ok(Latencies(latencies))
+/// The CPU time (user + system) process `pid` has used, from /proc.
+pub fn cpu_time(pid: u32) -> anyhow::Result<Duration> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .with_context(|| format!("reading /proc/{pid}/stat"))?;
+    // The fields after the command name (which may hold spaces), from
+    // field 3 on: utime and stime are fields 14 and 15, in clock ticks.
+    let rest =
+        stat.rsplit_once(')').map(|(_, r)| r).ok_or_else(|| anyhow!("/proc/{pid}/stat: no command name"))?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| -> anyhow::Result<u64> {
+        fields.get(i - 3).and_then(|f| f.parse().ok()).ok_or_else(|| anyhow!("/proc/{pid}/stat: field {i}"))
+    };
+    // /proc counts in USER_HZ, which Linux fixes at 100 whatever the
+    // kernel's own tick rate.
+    Ok(Duration::from_secs_f64((ticks(14)? + ticks(15)?) as f64 / 100.0))
 }

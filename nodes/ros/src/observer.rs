@@ -33,6 +33,7 @@ pub struct EpisodeWatcher {
     seen_rewards: Vec<Vec<RewardCollected>>,
     /// (stamp, collisions) of each UAV's states.
     seen_collisions: Vec<Vec<(f64, u32)>>,
+    first_state: Option<std::time::Instant>,
 }
 
 impl EpisodeWatcher {
@@ -71,6 +72,7 @@ impl EpisodeWatcher {
             seen_telemetry: vec![Vec::new(); uavs],
             seen_rewards: vec![Vec::new(); uavs],
             seen_collisions: vec![Vec::new(); uavs],
+            first_state: None,
         })
     }
 
@@ -87,11 +89,18 @@ impl EpisodeWatcher {
                 any = true;
             }
             while let Ok(Some((m, _))) = self.states[u].take() {
+                self.first_state.get_or_insert_with(std::time::Instant::now);
                 self.seen_collisions[u].push((seconds(&m.header.stamp), m.collisions));
                 any = true;
             }
         }
         any
+    }
+
+    /// When the first state of the episode was taken (the graph's first
+    /// tick, give or take a poll): where a measure of its wall time starts.
+    pub fn first_state(&self) -> Option<std::time::Instant> {
+        self.first_state
     }
 
     /// Polls until nothing new has come for `quiet`, or `limit` has

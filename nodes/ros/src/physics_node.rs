@@ -12,13 +12,21 @@ use perpetua_engine::seeds::splitmix64;
 use perpetua_graph::messages::pose_message;
 use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
-use perpetua_physics::{Pacing, PhysicsOutput, PhysicsProtocol, PhysicsSim};
+use perpetua_physics::{Pacing, PhysicsOutput, PhysicsProtocol, PhysicsSim, RunAhead};
 use ros2_client::log::LogLevel;
 use ros2_client::ParameterValue as P;
 
 use crate::graph::{latched_qos, point3, seconds, stream_qos, time, uav_topic};
 use crate::runtime::{self, ParamSpec, RosNode};
 use crate::{config_params, load_config};
+
+/// The depth of the pose topics (the action server's readers keep as many).
+const POSE_DEPTH: usize = 10;
+
+/// How many ticks lockstep may run past the last acknowledged one where no
+/// move can end: below the depth of the pose topics, so that no reader
+/// loses a pose.
+const LOCKSTEP_WINDOW: u64 = POSE_DEPTH as u64 - 2;
 
 /// The parameters of the physics node.
 pub fn params() -> Vec<ParamSpec> {
@@ -104,6 +112,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let dt = config.physics.dt;
     let sim = PhysicsSim::new(config.physics, &starts, &seeds);
     let mut protocol = PhysicsProtocol::new(sim, pacing, ros.f64("duration_s"));
+    if lockstep {
+        protocol.set_run_ahead(RunAhead { window: LOCKSTEP_WINDOW });
+    }
 
     // The node publishes /clock, or follows one published elsewhere.
     let clock_pub = if external { None } else { Some(ros.publisher::<Clock>("clock", &stream_qos(10))?) };
@@ -112,7 +123,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut pose_pubs = Vec::new();
     let mut setpoint_subs = Vec::new();
     for uav in 0..n {
-        pose_pubs.push(ros.publisher::<PoseStamped>(&uav_topic(uav, "pose"), &stream_qos(10))?);
+        pose_pubs.push(ros.publisher::<PoseStamped>(&uav_topic(uav, "pose"), &stream_qos(POSE_DEPTH))?);
         setpoint_subs.push(ros.subscription::<PointStamped>(&uav_topic(uav, "setpoint"), &latched_qos(1))?);
     }
     ros.log(
@@ -180,11 +191,16 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut rtf_seen = rtf;
         loop {
             let due = protocol.poll_timeout().map(|due| start + Duration::from_secs_f64(due.max(0.0)));
+            // A tick due already is taken at once, beside whatever else is
+            // ready, without a trip through the timer.
+            let due_now = due.is_some_and(|d| d <= tokio::time::Instant::now());
             tokio::select! {
                 why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
                 Some((uav, sample)) = setpoints.next() => {
                     ros.accept_sample(sample, &format!("setpoint for UAV {uav}"), |sp| {
-                        protocol.handle_setpoint(uav, point3(&sp.point)).map_err(|e| e.to_string())
+                        protocol
+                            .handle_setpoint_at(uav, point3(&sp.point), seconds(&sp.header.stamp))
+                            .map_err(|e| e.to_string())
                     });
                 }
                 Some(sample) = acks.next() => {
@@ -215,7 +231,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         }
                     }
                 }
-                _ = tokio::time::sleep_until(due.unwrap_or_else(start_far_future)), if due.is_some() => {
+                _ = std::future::ready(()), if due_now => protocol.handle_timeout(now()),
+                _ = tokio::time::sleep_until(due.unwrap_or_else(start_far_future)), if due.is_some() && !due_now => {
                     protocol.handle_timeout(now());
                 }
                 _ = resend.tick(), if protocol.unacknowledged().is_some() => {
@@ -245,7 +262,9 @@ fn take_waiting_setpoints(
 ) {
     for (uav, sub) in subs.iter().enumerate() {
         ros.take_waiting(sub, &format!("setpoint for UAV {uav}"), |sp| {
-            protocol.handle_setpoint(uav, point3(&sp.point)).map_err(|e| e.to_string())
+            protocol
+                .handle_setpoint_at(uav, point3(&sp.point), seconds(&sp.header.stamp))
+                .map_err(|e| e.to_string())
         });
     }
 }

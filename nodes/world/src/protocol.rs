@@ -275,6 +275,9 @@ pub struct ActionServerProtocol {
     options: ServerOptions,
     /// The latest pose of each UAV: (stamp, position).
     latest: Vec<Option<(f64, Point3<f64>)>>,
+    /// Each UAV's poses of ticks not yet assembled, oldest first: several
+    /// ticks can be on their way at once, and the UAVs' topics interleave.
+    arriving: Vec<VecDeque<(f64, Point3<f64>)>>,
     /// The positions of the current tick.
     positions: Vec<Point3<f64>>,
     /// The way-points of the current tick.
@@ -310,6 +313,7 @@ impl ActionServerProtocol {
                 .expect("state space checked by the config loader"),
             options,
             latest: vec![None; uavs],
+            arriving: vec![VecDeque::new(); uavs],
             positions: vec![Point3::origin(); uavs],
             cells: vec![Cell::new(-1, -1, -1); uavs],
             directions: vec![Direction::None; uavs],
@@ -402,20 +406,53 @@ impl ActionServerProtocol {
         if !t.is_finite() || !position.iter().all(|v| v.is_finite()) {
             return Err(format!("pose {position:?} at t = {t} is not finite"));
         }
-        self.latest[uav] = Some((t, position));
-        let complete = self.latest.iter().all(|l| l.is_some_and(|(lt, _)| lt == t));
-        if !complete {
+        if t > self.now {
+            let queue = &mut self.arriving[uav];
+            if queue.back().is_none_or(|&(last, _)| t > last) {
+                if queue.len() >= ARRIVING_KEPT {
+                    queue.pop_front();
+                }
+                queue.push_back((t, position));
+            }
+            self.assemble();
             return Ok(());
         }
-        if t > self.now {
-            self.tick(t);
-        } else if self.acked == Some(t) && self.pending_ack.is_none() {
+        self.latest[uav] = Some((t, position));
+        let complete = self.latest.iter().all(|l| l.is_some_and(|(lt, _)| lt == t));
+        if complete && self.acked == Some(t) && self.pending_ack.is_none() {
             // The physics published an acknowledged tick again: it missed
             // the acknowledgement.
             self.latest.iter_mut().for_each(|l| *l = None);
             self.outputs.push_back(ServerOutput::TickAck { t });
         }
         Ok(())
+    }
+
+    /// Runs every tick whose poses have all arrived, in order. A tick that
+    /// some UAV has a later pose for, but not this one, can never complete
+    /// (its pose was lost): it is passed over.
+    fn assemble(&mut self) {
+        loop {
+            let mut oldest = f64::INFINITY;
+            let mut newest = f64::NEG_INFINITY;
+            for queue in &self.arriving {
+                let Some(&(t, _)) = queue.front() else { return };
+                oldest = oldest.min(t);
+                newest = newest.max(t);
+            }
+            if oldest == newest {
+                for (latest, queue) in self.latest.iter_mut().zip(&mut self.arriving) {
+                    *latest = queue.pop_front();
+                }
+                self.tick(oldest);
+            } else {
+                for queue in &mut self.arriving {
+                    if queue.front().is_some_and(|&(t, _)| t < newest) {
+                        queue.pop_front();
+                    }
+                }
+            }
+        }
     }
 
     fn tick(&mut self, t: f64) {
@@ -659,6 +696,9 @@ pub fn move_goal(grid: &crate::grid::Grid, name: &str, target: Point3<f64>) -> R
     }
 }
 
+/// How many unassembled ticks of poses are kept per UAV.
+const ARRIVING_KEPT: usize = 64;
+
 /// Simulated seconds as ns.
 pub fn ns(t: f64) -> i64 {
     (t * 1e9).round() as i64
@@ -720,6 +760,28 @@ mod tests {
         assert!(has(&out, |o| matches!(o, ServerOutput::Bubbles)));
         assert!(s.handle_pose(0, 0.02, p(f64::NAN, 0.0, 0.0)).is_err(), "a malformed pose is refused");
         assert!(s.handle_pose(2, 0.02, p(0.0, 0.0, 0.0)).is_err());
+    }
+
+    #[test]
+    fn ticks_on_their_way_together_are_assembled_in_order_and_a_lost_pose_passes_its_tick_over() {
+        let mut s = server(2, false);
+        let (a, b) = (p(-2.0, 1.0, 2.0), p(-1.0, 1.0, 3.0));
+        // UAV 0's poses of two ticks come before UAV 1's first.
+        s.handle_pose(0, 0.0, a).unwrap();
+        s.handle_pose(0, 0.02, a).unwrap();
+        s.handle_pose(1, 0.0, b).unwrap();
+        assert_eq!(s.now(), 0.0);
+        s.handle_pose(1, 0.02, b).unwrap();
+        assert_eq!(s.now(), 0.02);
+        // UAV 1's pose of 0.04 is lost: that tick is passed over at 0.06.
+        s.handle_pose(0, 0.04, a).unwrap();
+        s.handle_pose(0, 0.06, a).unwrap();
+        s.handle_pose(1, 0.06, b).unwrap();
+        assert_eq!(s.now(), 0.06);
+        // A pose of a tick already run starts nothing again.
+        s.handle_pose(0, 0.04, a).unwrap();
+        s.handle_pose(1, 0.04, b).unwrap();
+        assert_eq!(s.now(), 0.06);
     }
 
     #[test]

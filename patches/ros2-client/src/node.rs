@@ -1574,9 +1574,12 @@ impl Future for ReaderWait<'_> {
             // (unchanged) `writers_to_remote_readers` map, which the Spinner
             // updates from the raw DDS event before it is mapped to a
             // GraphEvent.
-            Poll::Ready(Some(NodeEvent::Graph(GraphEvent::EntityDeclared(entity))))
-              if entity.kind == EntityKind::Subscription =>
-            {
+            // perpetua patch: re-check the map on *every* event. The event
+            // channel is bounded (`status_receiver`) and the Spinner drops
+            // events while it is full, so the match of this writer may have
+            // no event of its own; the map is updated before any event is
+            // sent, so an event read after it (or after a drop) sees it.
+            Poll::Ready(Some(_)) => {
               if writers_to_remote_readers
                 .lock()
                 .unwrap()
@@ -1587,14 +1590,12 @@ impl Future for ReaderWait<'_> {
                 debug!("wait_for_reader: Matched remote reader.");
                 return Poll::Ready(());
               }
-              // Not (yet) for this_writer; keep polling.
             }
 
-            Poll::Ready(_) => {
-              // Received something else, such as other event or error
-              debug!("wait_for_reader: other event. Continue polling.");
-              // So we do nothing but go to the next iteration.
-            }
+            // The Spinner is gone: nothing will ever match; give up waiting
+            // (as `wait_for_topic_count` does) instead of spinning on a
+            // closed stream.
+            Poll::Ready(None) => return Poll::Ready(()),
 
             Poll::Pending => return Poll::Pending,
           }
@@ -1649,9 +1650,9 @@ impl Future for WriterWait<'_> {
             // (unchanged) `readers_to_remote_writers` map, which the Spinner
             // updates from the raw DDS event before it is mapped to a
             // GraphEvent.
-            Poll::Ready(Some(NodeEvent::Graph(GraphEvent::EntityDeclared(entity))))
-              if entity.kind == EntityKind::Publisher =>
-            {
+            // perpetua patch: re-check the map on *every* event, as in
+            // `ReaderWait` (events are dropped while the channel is full).
+            Poll::Ready(Some(_)) => {
               if readers_to_remote_writers
                 .lock()
                 .unwrap()
@@ -1662,14 +1663,9 @@ impl Future for WriterWait<'_> {
                 debug!("wait_for_writer: Matched remote writer.");
                 return Poll::Ready(());
               }
-              // Not (yet) for this_reader; keep polling.
             }
 
-            Poll::Ready(_) => {
-              // Received something else, such as other event or error
-              trace!("=== other writer. Continue polling.");
-              // No return, go to next iteration.
-            }
+            Poll::Ready(None) => return Poll::Ready(()),
 
             Poll::Pending => return Poll::Pending,
           }
