@@ -258,7 +258,7 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         node_commands, spawn, stop_all, stop_flag, supervise, world_file_arg, Episode, Pacing,
     };
     use perpetua_engine::{run_episode, EpisodeSpec};
-    use perpetua_ros::bench::{cpu_time, round_trip, setpoint_to_state, Latencies};
+    use perpetua_ros::bench::{round_trip, setpoint_to_state, Latencies};
     use perpetua_ros::observer::EpisodeWatcher;
 
     let stop = stop_flag()?;
@@ -364,44 +364,76 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         );
     }
 
-    // An idle graph: the action server and the physics at real time with no
-    // controller, so no goal.
-    let idle_s = 10.0;
+    // An idle graph: the action server and the physics with no controller,
+    // so no goal: at real-time factor 1 the physics still ticks (50 a second,
+    // each pose through the laws); in lockstep it waits at tick 0 for goals,
+    // and nothing moves.
+    println!("\nIdle: the action server and the physics with no controller (no goal), {IDLE_S} s each:\n");
+    println!("| physics | action_server, % of a core | physics, % of a core |");
+    println!("|---|---|---|");
+    for pacing in [Pacing::RealTime(1.0), Pacing::Lockstep] {
+        let (server, physics) = idle_cpu(config, args, &world_file, domain, pacing, &stop)?;
+        let label = match pacing {
+            Pacing::Lockstep => "lockstep, waiting for a goal at tick 0",
+            _ => "real-time factor 1, ticking",
+        };
+        println!("| {label} | {server:.2} | {physics:.2} |");
+    }
+    Ok(())
+}
+
+/// How long an idle graph is measured, s.
+const IDLE_S: f64 = 10.0;
+
+/// The CPU of the action server and the physics, % of a core over
+/// `IDLE_S`, running with no controller at `pacing`.
+fn idle_cpu(
+    config: &Config,
+    args: &BenchArgs,
+    world_file: &str,
+    domain: u16,
+    pacing: crate::launch::Pacing,
+    stop: &std::sync::atomic::AtomicBool,
+) -> anyhow::Result<(f64, f64)> {
+    use crate::launch::{node_commands, spawn, stop_all, Episode};
+    use perpetua_ros::bench::cpu_time;
+    use perpetua_ros::observer::EpisodeWatcher;
+
     let mut c = config.clone();
     c.duration_s = 0.0;
     let starts = c.start_sets()[0].clone();
     let episode = Episode {
         config: &c,
-        world_file: world_file.clone(),
+        world_file: world_file.to_owned(),
         sets: args.config.set.clone(),
         algorithm: Algorithm::QHtn,
         starts: &starts,
-        pacing: Pacing::RealTime(1.0),
+        pacing,
         service_mapping: "enhanced".into(),
     };
     let cmds: Vec<_> =
         node_commands(&episode).into_iter().filter(|(_, program, _)| program != "uav_controller").collect();
     let mut watcher = EpisodeWatcher::new(domain, starts.len())?;
     let mut nodes = spawn(&cmds, Some(domain), true)?;
-    let warmed = Instant::now();
-    while watcher.first_state().is_none() && warmed.elapsed() < Duration::from_secs(10) {
+    // From the first state on: the graph is up.
+    let warming = Instant::now();
+    while watcher.first_state().is_none() && warming.elapsed() < Duration::from_secs(10) {
         watcher.poll();
         std::thread::sleep(Duration::from_millis(10));
     }
-    let pids: Vec<(String, u32)> = nodes.iter().map(|n| (n.name().to_owned(), n.pid())).collect();
-    let before: Vec<Duration> = pids.iter().map(|(_, pid)| cpu_time(*pid)).collect::<Result<_, _>>()?;
+    std::thread::sleep(Duration::from_millis(500));
+    let pid = |name: &str| nodes.iter().find(|n| n.name() == name).map(|n| n.pid()).expect("started");
+    let (server, physics) = (pid("action_server"), pid("physics"));
+    let before = (cpu_time(server)?, cpu_time(physics)?);
     let start = Instant::now();
-    while start.elapsed() < Duration::from_secs_f64(idle_s) && !stop.load(std::sync::atomic::Ordering::SeqCst)
+    while start.elapsed() < Duration::from_secs_f64(IDLE_S) && !stop.load(std::sync::atomic::Ordering::SeqCst)
     {
         watcher.poll();
         std::thread::sleep(Duration::from_millis(50));
     }
     let wall = start.elapsed().as_secs_f64();
-    let after: Vec<Duration> = pids.iter().map(|(_, pid)| cpu_time(*pid)).collect::<Result<_, _>>()?;
+    let after = (cpu_time(server)?, cpu_time(physics)?);
     stop_all(&mut nodes);
-    println!("\nIdle: the action server and the physics at real-time factor 1, no controller (no goal), {wall:.1} s:");
-    for (((name, _), b), a) in pids.iter().zip(&before).zip(&after) {
-        println!("- {name}: {:.2}% of a core", (*a - *b).as_secs_f64() / wall * 100.0);
-    }
-    Ok(())
+    let share = |a: Duration, b: Duration| (a - b).as_secs_f64() / wall * 100.0;
+    Ok((share(after.0, before.0), share(after.1, before.1)))
 }

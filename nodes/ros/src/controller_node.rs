@@ -103,7 +103,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     for j in 0..n {
         state_subs.push(ros.subscription::<UavStateMsg>(&state_topic(j), &latched_qos(1))?);
     }
-    let clock_sub = ros.subscription::<Clock>("clock", &stream_qos(10))?;
+    // The clock times retries after a refused or lost goal; lockstep retries
+    // at once, and its clock ticks thousands of times a second: not read.
+    let clock_sub = if lockstep { None } else { Some(ros.subscription::<Clock>("clock", &stream_qos(10))?) };
     let telemetry_pub =
         ros.publisher::<LearningTelemetry>(&uav_topic(uav, "telemetry"), &latched_qos(EVENT_DEPTH))?;
     let service_qos = stream_qos(10);
@@ -145,7 +147,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
         }
         let mut states = runtime::indexed_samples(&state_subs);
-        let mut clock = clock_sub.async_stream().boxed_local();
+        let mut clock = match &clock_sub {
+            Some(sub) => sub.async_stream().boxed_local(),
+            None => futures::stream::pending().boxed_local(),
+        };
         let mut in_flight = InFlight::None;
         loop {
             // A goal that gets no answer at all is lost on the way: a

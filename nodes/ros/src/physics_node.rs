@@ -185,9 +185,12 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             None => futures::stream::pending().boxed_local(),
         };
         // A tick published before the action server matched is lost: in
-        // lockstep it is published again until it is acknowledged.
-        let mut resend = tokio::time::interval(Duration::from_millis(200));
-        resend.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        // lockstep it is published again until it is acknowledged, after
+        // 0.2 s, then twice as long each time up to 3.2 s (a graph waiting
+        // for a goal costs next to nothing).
+        const FIRST_RESEND: Duration = Duration::from_millis(200);
+        let mut resend_gap = FIRST_RESEND;
+        let mut resend_at = tokio::time::Instant::now() + resend_gap;
         let mut rtf_seen = rtf;
         loop {
             let due = protocol.poll_timeout().map(|due| start + Duration::from_secs_f64(due.max(0.0)));
@@ -211,7 +214,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         protocol.handle_tick_ack(seconds(&a.clock));
                         Ok(())
                     });
-                    resend.reset();
+                    resend_gap = FIRST_RESEND;
+                    resend_at = tokio::time::Instant::now() + resend_gap;
                 }
                 Some(sample) = clock.next() => {
                     ros.accept_sample(sample, "/clock", |c| {
@@ -235,10 +239,12 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 _ = tokio::time::sleep_until(due.unwrap_or_else(start_far_future)), if due.is_some() && !due_now => {
                     protocol.handle_timeout(now());
                 }
-                _ = resend.tick(), if protocol.unacknowledged().is_some() => {
+                _ = tokio::time::sleep_until(resend_at), if protocol.unacknowledged().is_some() => {
                     if let Some(t) = protocol.unacknowledged() {
                         publish_poses(&protocol, t)?;
                     }
+                    resend_gap = (resend_gap * 2).min(Duration::from_millis(3200));
+                    resend_at = tokio::time::Instant::now() + resend_gap;
                 }
             }
             if publish(&mut protocol).context("publishing the tick")? {
