@@ -139,13 +139,16 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     runtime::block_on(async {
         // Goals go out once the action's goal and result services have
         // matched (a first request into an unmatched service is lost).
-        tokio::select! {
-            _ = futures::future::join(
-                client.goal_client().wait_for_service(&ros.node),
-                client.result_client().wait_for_service(&ros.node),
-            ) => {}
-            why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
-        }
+        let services = futures::future::join(
+            client.goal_client().wait_for_service(&ros.node),
+            client.result_client().wait_for_service(&ros.node),
+        );
+        ros.wait_matched(
+            "the move action's goal and result services (the action server)",
+            services,
+            &mut spinner_stopped,
+        )
+        .await?;
         let mut states = runtime::indexed_samples(&state_subs);
         let mut clock = match &clock_sub {
             Some(sub) => sub.async_stream().boxed_local(),

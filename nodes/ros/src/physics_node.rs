@@ -167,10 +167,12 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         if !external {
             let readers =
                 futures::future::join_all(pose_pubs.iter().map(|p| p.wait_for_subscription(&ros.node)));
-            tokio::select! {
-                _ = readers => {}
-                why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
-            }
+            ros.wait_matched(
+                "a reader of every UAV's pose topic (the action server)",
+                readers,
+                &mut spinner_stopped,
+            )
+            .await?;
         }
         let start = tokio::time::Instant::now();
         let now = || start.elapsed().as_secs_f64();

@@ -423,6 +423,29 @@ impl RosNode {
         }
     }
 
+    /// Awaits `matched`, a wait for matched endpoints at start-up, saying on
+    /// /rosout every 5 s what it still waits for; ends with an error if the
+    /// spinner stops meanwhile.
+    pub async fn wait_matched<T>(
+        &self,
+        what: &str,
+        matched: impl std::future::Future<Output = T>,
+        spinner_stopped: &mut (impl std::future::Future<Output = String> + Unpin),
+    ) -> anyhow::Result<T> {
+        tokio::pin!(matched);
+        let started = std::time::Instant::now();
+        loop {
+            tokio::select! {
+                done = &mut matched => return Ok(done),
+                why = &mut *spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
+                _ = tokio::time::sleep(std::time::Duration::from_secs(5)) => self.log(
+                    LogLevel::Warn,
+                    &format!("still waiting for {what} after {:.0} s", started.elapsed().as_secs_f64()),
+                ),
+            }
+        }
+    }
+
     /// Logs a protocol's message at its severity.
     pub fn log_severity(&self, severity: perpetua_world::Severity, message: &str) {
         let level = match severity {
