@@ -291,7 +291,9 @@ impl PhysicsProtocol {
     }
 
     /// Whether the current tick may end a move, or a UAV has none: then the
-    /// action server's answer to it may change the physics.
+    /// action server's answer to it may change the physics. The test is the
+    /// action server's own (`ActionServer::finish_move` in perpetua-world,
+    /// which this crate does not depend on), widened by `MOVE_END_SLACK`.
     fn may_end_a_move(&self) -> bool {
         let (p, t) = (self.sim.params(), self.sim.time());
         self.moves.iter().zip(self.sim.positions()).any(|(m, position)| match m {

@@ -8,7 +8,7 @@
 use std::collections::HashMap;
 use std::time::Duration;
 
-use anyhow::{anyhow, bail};
+use anyhow::anyhow;
 use futures::StreamExt as _;
 use perpetua_graph::messages;
 use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
@@ -270,15 +270,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut waiting_results: HashMap<(usize, perpetua_world::GoalId), Vec<RmwRequestId>> = HashMap::new();
         let mut poses = runtime::indexed_samples(&pose_subs);
         let servers: Vec<_> = out.moves.iter().map(|m| m.servers()).collect();
-        let mut goals = futures::stream::select_all(
-            servers.iter().enumerate().map(|(uav, s)| s.0.receive_request_stream().map(move |r| (uav, r))),
-        );
-        let mut cancels = futures::stream::select_all(
-            servers.iter().enumerate().map(|(uav, s)| s.1.receive_request_stream().map(move |r| (uav, r))),
-        );
-        let mut results = futures::stream::select_all(
-            servers.iter().enumerate().map(|(uav, s)| s.2.receive_request_stream().map(move |r| (uav, r))),
-        );
+        let mut goals = runtime::indexed(servers.iter().map(|s| s.0.receive_request_stream()));
+        let mut cancels = runtime::indexed(servers.iter().map(|s| s.1.receive_request_stream()));
+        let mut results = runtime::indexed(servers.iter().map(|s| s.2.receive_request_stream()));
         let mut deletes = delete_server.receive_request_stream();
         let mut adds = add_server.receive_request_stream();
         // Lockstep waits for the next goals as long as it takes; every 5 s
@@ -288,9 +282,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut waited_for = None;
         loop {
             tokio::select! {
-                why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
+                stopped = &mut spinner_stopped => return Err(stopped),
                 Some((uav, sample)) = poses.next() => {
-                    ros.accept_sample(sample, &format!("pose of UAV {uav}"), |pose| {
+                    ros.accept_sample(sample, format_args!("pose of UAV {uav}"), |pose| {
                         protocol.handle_pose(uav, seconds(&pose.header.stamp), point3(&pose.pose.position))
                     });
                 }
@@ -306,7 +300,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                             SendGoalResponse { accepted: verdict.accepted, stamp: stamp(verdict.stamp_ns) };
                         logged(ros, "answering a move goal", out.moves[uav].send_goal_response(req_id, response));
                     }
-                    Err(e) => dropped(ros, &format!("move goal for UAV {uav}"), e),
+                    Err(e) => ros.log_dropped(format_args!("move goal for UAV {uav}"), format_args!("{e:?}")),
                 },
                 Some((uav, request)) = results.next() => match request {
                     Ok((req_id, request)) => {
@@ -327,7 +321,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         };
                         logged(ros, "sending a move result", out.moves[uav].send_result(req_id, response));
                     }
-                    Err(e) => dropped(ros, &format!("result request for UAV {uav}"), e),
+                    Err(e) => ros.log_dropped(format_args!("result request for UAV {uav}"), format_args!("{e:?}")),
                 },
                 Some((uav, request)) = cancels.next() => match request {
                     Ok((req_id, request)) => {
@@ -338,7 +332,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         let response = cancel_response(protocol.handle_cancel(uav, target));
                         logged(ros, "answering a cancel request", out.moves[uav].send_cancel_response(req_id, response));
                     }
-                    Err(e) => dropped(ros, &format!("cancel request for UAV {uav}"), e),
+                    Err(e) => ros.log_dropped(format_args!("cancel request for UAV {uav}"), format_args!("{e:?}")),
                 },
                 Some(request) = deletes.next() => match request {
                     Ok((req_id, request)) => {
@@ -348,7 +342,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         };
                         logged(ros, "answering /delete_model", delete_server.send_response(req_id, response));
                     }
-                    Err(e) => dropped(ros, "/delete_model request", e),
+                    Err(e) => ros.log_dropped("/delete_model request", format_args!("{e:?}")),
                 },
                 Some(request) = adds.next() => match request {
                     Ok((req_id, request)) => {
@@ -361,7 +355,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         };
                         logged(ros, "answering /add_model", add_server.send_response(req_id, response));
                     }
-                    Err(e) => dropped(ros, "/add_model request", e),
+                    Err(e) => ros.log_dropped("/add_model request", format_args!("{e:?}")),
                 },
                 _ = waiting_report.tick(), if protocol.waiting_for_goals().is_some() => {
                     let w = protocol.waiting_for_goals();
@@ -374,11 +368,6 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             publish_outputs(ros, &mut protocol, &out, &mut waiting_results);
         }
     })?
-}
-
-/// Logs a request that could not be read: the node goes on.
-fn dropped(ros: &RosNode, what: &str, e: ros2_client::ReadError) {
-    ros.log(LogLevel::Warn, &format!("dropped a malformed {what}: {e:?}"));
 }
 
 /// A cancel answer as the action protocol's response.

@@ -53,12 +53,47 @@ fn name(n: &str) -> Name {
     Name::parse(n).expect("a valid name")
 }
 
+/// A publisher of `M` on `topic`, the topic's QoS the writer's.
+fn publisher<M: perpetua_msgs::RosMessage + serde::Serialize>(
+    node: &mut Node,
+    topic: &str,
+    qos: &ros2_client::QosProfile,
+) -> anyhow::Result<ros2_client::Publisher<M>> {
+    let t = node.create_topic(&name(topic), message_type_name::<M>(), qos)?;
+    Ok(node.create_publisher::<M>(&t, None)?)
+}
+
+/// A subscription to `M` on `topic` (published with `qos`), reading with
+/// `reader_qos`.
+fn subscription<M: perpetua_msgs::RosMessage + 'static>(
+    node: &mut Node,
+    topic: &str,
+    qos: &ros2_client::QosProfile,
+    reader_qos: Option<ros2_client::QosProfile>,
+) -> anyhow::Result<ros2_client::Subscription<M>> {
+    let t = node.create_topic(&name(topic), message_type_name::<M>(), qos)?;
+    Ok(node.create_subscription::<M>(&t, reader_qos)?)
+}
+
+/// Waits for the next item of `stream` that `wanted` accepts.
+async fn next_matching<S: futures::Stream + Unpin>(stream: &mut S, wanted: impl Fn(&S::Item) -> bool) {
+    while let Some(item) = stream.next().await {
+        if wanted(&item) {
+            return;
+        }
+    }
+}
+
 /// Awaits `f` for at most `secs` seconds.
 async fn within<T>(secs: u64, what: &str, f: impl Future<Output = T>) -> anyhow::Result<T> {
     tokio::time::timeout(Duration::from_secs(secs), f)
         .await
         .map_err(|_| anyhow!("{what}: nothing in {secs} s"))
 }
+
+/// The round trip's topics.
+const PING: &str = "/perpetua_bench/ping";
+const PONG: &str = "/perpetua_bench/pong";
 
 /// The round trip of a bare ros2-client sample between two participants
 /// on `domain`: this one publishes a `/clock`-sized sample on
@@ -69,12 +104,8 @@ pub fn round_trip(domain: u16, samples: usize) -> anyhow::Result<Latencies> {
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let echo = std::thread::spawn(move || -> anyhow::Result<()> {
         let mut node = bench_node(domain, "perpetua_bench_echo")?;
-        let t =
-            node.create_topic(&name("/perpetua_bench/ping"), message_type_name::<Clock>(), &stream_qos(10))?;
-        let ping = node.create_subscription::<Clock>(&t, None)?;
-        let t =
-            node.create_topic(&name("/perpetua_bench/pong"), message_type_name::<Clock>(), &stream_qos(10))?;
-        let pong = node.create_publisher::<Clock>(&t, None)?;
+        let ping = subscription::<Clock>(&mut node, PING, &stream_qos(10), None)?;
+        let pong = publisher::<Clock>(&mut node, PONG, &stream_qos(10))?;
         runtime::block_on(async {
             let mut pings = ping.async_stream().boxed_local();
             tokio::pin!(stop_rx);
@@ -90,12 +121,8 @@ pub fn round_trip(domain: u16, samples: usize) -> anyhow::Result<Latencies> {
         })?
     });
     let mut node = bench_node(domain, "perpetua_bench")?;
-    let t =
-        node.create_topic(&name("/perpetua_bench/ping"), message_type_name::<Clock>(), &stream_qos(10))?;
-    let ping = node.create_publisher::<Clock>(&t, None)?;
-    let t =
-        node.create_topic(&name("/perpetua_bench/pong"), message_type_name::<Clock>(), &stream_qos(10))?;
-    let pong = node.create_subscription::<Clock>(&t, None)?;
+    let ping = publisher::<Clock>(&mut node, PING, &stream_qos(10))?;
+    let pong = subscription::<Clock>(&mut node, PONG, &stream_qos(10), None)?;
     let result = runtime::block_on(async {
         let mut pongs = pong.async_stream().boxed_local();
         // Warm up: ping until an answer comes (discovery), then drain.
@@ -114,14 +141,9 @@ pub fn round_trip(domain: u16, samples: usize) -> anyhow::Result<Latencies> {
             let stamp = time(k as f64 * 1e-3);
             let start = Instant::now();
             ping.publish(Clock { clock: stamp.clone() }).map_err(|e| anyhow!("{e:?}"))?;
-            within(5, "a pong", async {
-                while let Some(sample) = pongs.next().await {
-                    if sample.is_ok_and(|(c, _)| c.clock == stamp) {
-                        return;
-                    }
-                }
-            })
-            .await?;
+            let echoed =
+                |s: &ros2_client::ReadResult<(Clock, _)>| s.as_ref().is_ok_and(|(c, _)| c.clock == stamp);
+            within(5, "a pong", next_matching(&mut pongs, echoed)).await?;
             latencies.push(start.elapsed().as_secs_f64() * 1e6);
         }
         anyhow::Ok(Latencies::sorted(latencies))
@@ -139,13 +161,9 @@ pub fn round_trip(domain: u16, samples: usize) -> anyhow::Result<Latencies> {
 /// processes, three DDS hops).
 pub fn setpoint_to_state(domain: u16, dt: f64, samples: usize) -> anyhow::Result<Latencies> {
     let mut node = bench_node(domain, "perpetua_bench")?;
-    let t = node.create_topic(&name("/clock"), message_type_name::<Clock>(), &stream_qos(10))?;
-    let clock = node.create_publisher::<Clock>(&t, None)?;
-    let t =
-        node.create_topic(&name("/uav_0/setpoint"), message_type_name::<PointStamped>(), &latched_qos(1))?;
-    let setpoint = node.create_publisher::<PointStamped>(&t, None)?;
-    let t = node.create_topic(&name("/uav_0"), message_type_name::<UavStateMsg>(), &latched_qos(1))?;
-    let states = node.create_subscription::<UavStateMsg>(&t, Some(stream_qos(100)))?;
+    let clock = publisher::<Clock>(&mut node, "/clock", &stream_qos(10))?;
+    let setpoint = publisher::<PointStamped>(&mut node, "/uav_0/setpoint", &latched_qos(1))?;
+    let states = subscription::<UavStateMsg>(&mut node, "/uav_0", &latched_qos(1), Some(stream_qos(100)))?;
     runtime::block_on(async {
         let mut states = states.async_stream().boxed_local();
         // Is `sample` the state of the tick at `t`?
@@ -158,14 +176,8 @@ pub fn setpoint_to_state(domain: u16, dt: f64, samples: usize) -> anyhow::Result
             loop {
                 let t = tick as f64 * dt;
                 clock.publish(Clock { clock: time(t) }).map_err(|e| anyhow!("{e:?}"))?;
-                let back = tokio::time::timeout(Duration::from_millis(200), async {
-                    while let Some(s) = states.next().await {
-                        if of_tick(&s, t) {
-                            return;
-                        }
-                    }
-                });
-                if back.await.is_ok() {
+                let back = next_matching(&mut states, |s| of_tick(s, t));
+                if tokio::time::timeout(Duration::from_millis(200), back).await.is_ok() {
                     return anyhow::Ok(());
                 }
             }
@@ -185,13 +197,11 @@ pub fn setpoint_to_state(domain: u16, dt: f64, samples: usize) -> anyhow::Result
                 .publish(PointStamped { header: header(t_sim), point: target })
                 .map_err(|e| anyhow!("{e:?}"))?;
             clock.publish(Clock { clock: time(t_sim) }).map_err(|e| anyhow!("{e:?}"))?;
-            within(5, &format!("the state of tick {tick}"), async {
-                while let Some(s) = states.next().await {
-                    if of_tick(&s, t_sim) {
-                        return;
-                    }
-                }
-            })
+            within(
+                5,
+                &format!("the state of tick {tick}"),
+                next_matching(&mut states, |s| of_tick(s, t_sim)),
+            )
             .await?;
             latencies.push(start.elapsed().as_secs_f64() * 1e6);
         }

@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use futures::StreamExt as _;
 
-use anyhow::{anyhow, bail};
+use anyhow::anyhow;
 use perpetua_agent::{Algorithm, Controller, ControllerOptions, ControllerOutput, ControllerProtocol};
 use perpetua_msgs::perpetua_msgs::action::{Move, Move_Feedback, Move_Goal, Move_Result};
 use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, UavState as UavStateMsg};
@@ -150,10 +150,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         )
         .await?;
         let mut states = runtime::indexed_samples(&state_subs);
-        let mut clock = match &clock_sub {
-            Some(sub) => sub.async_stream().boxed_local(),
-            None => futures::stream::pending().boxed_local(),
-        };
+        let mut clock = runtime::optional_samples(clock_sub.as_ref());
         let mut in_flight = InFlight::None;
         loop {
             // A goal that gets no answer at all is lost on the way: a
@@ -164,12 +161,12 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 _ => None,
             };
             tokio::select! {
-                why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
+                stopped = &mut spinner_stopped => return Err(stopped),
                 Some((j, sample)) = states.next() => {
-                    ros.accept_sample(sample, &format!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
+                    ros.accept_sample(sample, format_args!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
                 }
                 Some(sample) = clock.next() => {
-                    ros.accept_sample(sample, "/clock", |c| {
+                    ros.accept_sample(sample, format_args!("/clock"), |c| {
                         protocol.handle_timeout(seconds(&c.clock));
                         Ok(())
                     });
@@ -189,7 +186,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         // target before it releases the result that lets this
                         // one decide: take what came in meanwhile.
                         for (j, sub) in state_subs.iter().enumerate() {
-                            ros.take_waiting(sub, &format!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
+                            ros.take_waiting(sub, format_args!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
                         }
                         match state_of_message(&grid, bubbles, &result.state) {
                             Ok(reached) => protocol.handle_result(
@@ -207,7 +204,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         protocol.handle_goal_lost(&why);
                     }
                 },
-                _ = tokio::time::sleep_until(answer_deadline.unwrap_or_else(far_future)), if answer_deadline.is_some() => {
+                _ = runtime::deadline(answer_deadline) => {
                     in_flight = InFlight::None;
                     protocol.handle_goal_lost(&format!(
                         "no answer to a move goal in {} s of wall time",
@@ -246,11 +243,6 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
 
 /// How long a goal may go without any answer before it counts as lost.
 const GOAL_ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
-
-/// A deadline for a disabled timer branch (never awaited).
-fn far_future() -> tokio::time::Instant {
-    tokio::time::Instant::now() + Duration::from_secs(86_400)
-}
 
 type GoalAnswer<'a> = Pin<
     Box<

@@ -182,10 +182,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         }
         let mut setpoints = runtime::indexed_samples(&setpoint_subs);
         let mut acks = ack_sub.async_stream().boxed_local();
-        let mut clock = match &clock_sub {
-            Some(sub) => sub.async_stream().boxed_local(),
-            None => futures::stream::pending().boxed_local(),
-        };
+        let mut clock = runtime::optional_samples(clock_sub.as_ref());
         // A tick published before the action server matched is lost: in
         // lockstep it is published again until it is acknowledged, after
         // 0.2 s, then twice as long each time up to 3.2 s (a graph waiting
@@ -196,23 +193,19 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut rtf_seen = rtf;
         loop {
             let due = protocol.poll_timeout().map(|due| start + Duration::from_secs_f64(due.max(0.0)));
-            // A tick due already is taken at once, beside whatever else is
-            // ready, without a trip through the timer.
-            let due_now = due.is_some_and(|d| d <= tokio::time::Instant::now());
+            let resend = protocol.unacknowledged().map(|_| resend_at);
             tokio::select! {
-                why = &mut spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
+                stopped = &mut spinner_stopped => return Err(stopped),
                 Some((uav, sample)) = setpoints.next() => {
-                    ros.accept_sample(sample, &format!("setpoint for UAV {uav}"), |sp| {
-                        protocol
-                            .handle_setpoint_at(uav, point3(&sp.point), seconds(&sp.header.stamp))
-                            .map_err(|e| e.to_string())
+                    ros.accept_sample(sample, format_args!("setpoint for UAV {uav}"), |sp| {
+                        apply_setpoint(&mut protocol, uav, &sp)
                     });
                 }
                 Some(sample) = acks.next() => {
                     // The setpoints of the goals that tick brought were
                     // sent before its acknowledgement.
                     take_waiting_setpoints(&ros, &setpoint_subs, &mut protocol);
-                    ros.accept_sample(sample, "tick acknowledgement", |a| {
+                    ros.accept_sample(sample, format_args!("tick acknowledgement"), |a| {
                         protocol.handle_tick_ack(seconds(&a.clock));
                         Ok(())
                     });
@@ -220,7 +213,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     resend_at = tokio::time::Instant::now() + resend_gap;
                 }
                 Some(sample) = clock.next() => {
-                    ros.accept_sample(sample, "/clock", |c| {
+                    ros.accept_sample(sample, format_args!("/clock"), |c| {
                         protocol.handle_clock(seconds(&c.clock));
                         Ok(())
                     });
@@ -237,11 +230,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         }
                     }
                 }
-                _ = std::future::ready(()), if due_now => protocol.handle_timeout(now()),
-                _ = tokio::time::sleep_until(due.unwrap_or_else(start_far_future)), if due.is_some() && !due_now => {
-                    protocol.handle_timeout(now());
-                }
-                _ = tokio::time::sleep_until(resend_at), if protocol.unacknowledged().is_some() => {
+                _ = runtime::deadline(due) => protocol.handle_timeout(now()),
+                _ = runtime::deadline(resend) => {
                     if let Some(t) = protocol.unacknowledged() {
                         publish_poses(&protocol, t)?;
                     }
@@ -256,11 +246,6 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     })?
 }
 
-/// A deadline for a disabled timer branch (never awaited).
-fn start_far_future() -> tokio::time::Instant {
-    tokio::time::Instant::now() + Duration::from_secs(86_400)
-}
-
 /// Applies every setpoint already received, without waiting; a malformed or
 /// non-finite one is dropped with a warning.
 fn take_waiting_setpoints(
@@ -269,10 +254,14 @@ fn take_waiting_setpoints(
     protocol: &mut PhysicsProtocol,
 ) {
     for (uav, sub) in subs.iter().enumerate() {
-        ros.take_waiting(sub, &format!("setpoint for UAV {uav}"), |sp| {
-            protocol
-                .handle_setpoint_at(uav, point3(&sp.point), seconds(&sp.header.stamp))
-                .map_err(|e| e.to_string())
+        ros.take_waiting(sub, format_args!("setpoint for UAV {uav}"), |sp| {
+            apply_setpoint(protocol, uav, &sp)
         });
     }
+}
+
+/// A setpoint as the protocol takes it (with its stamp, the move's start),
+/// or why it is refused.
+fn apply_setpoint(protocol: &mut PhysicsProtocol, uav: usize, sp: &PointStamped) -> Result<(), String> {
+    protocol.handle_setpoint_at(uav, point3(&sp.point), seconds(&sp.header.stamp)).map_err(|e| e.to_string())
 }

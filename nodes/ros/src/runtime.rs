@@ -189,14 +189,47 @@ pub fn block_on<F: std::future::Future>(future: F) -> anyhow::Result<F::Output> 
     Ok(runtime.block_on(future))
 }
 
+/// Several streams as one, each item with the index of its stream (a UAV's
+/// id for per-UAV topics and actions).
+pub fn indexed<'a, S>(
+    streams: impl IntoIterator<Item = S>,
+) -> impl Stream<Item = (usize, S::Item)> + Unpin + 'a
+where
+    S: Stream + 'a,
+{
+    futures::stream::select_all(
+        streams.into_iter().enumerate().map(|(i, s)| s.map(move |item| (i, item)).boxed_local()),
+    )
+}
+
 /// The samples of several subscriptions as one stream, each with the index
-/// of its subscription (a UAV's id for per-UAV topics).
+/// of its subscription.
 pub fn indexed_samples<'a, M: serde::de::DeserializeOwned + 'static>(
     subs: &'a [ros2_client::Subscription<M>],
 ) -> impl Stream<Item = (usize, ros2_client::ReadResult<(M, ros2_client::MessageInfo)>)> + Unpin + 'a {
-    futures::stream::select_all(
-        subs.iter().enumerate().map(|(i, s)| s.async_stream().map(move |r| (i, r)).boxed_local()),
-    )
+    indexed(subs.iter().map(|s| s.async_stream()))
+}
+
+/// The samples of a subscription that may not exist: none, for ever, when
+/// it does not.
+pub fn optional_samples<'a, M: serde::de::DeserializeOwned + 'static>(
+    sub: Option<&'a ros2_client::Subscription<M>>,
+) -> futures::stream::LocalBoxStream<'a, ros2_client::ReadResult<(M, ros2_client::MessageInfo)>> {
+    match sub {
+        Some(sub) => sub.async_stream().boxed_local(),
+        None => futures::stream::pending().boxed_local(),
+    }
+}
+
+/// Resolves at `at`: at once if it has passed (without a trip through the
+/// timer), never if there is none. For a `select!` branch on a protocol's
+/// `poll_timeout` or another optional deadline.
+pub async fn deadline(at: Option<tokio::time::Instant>) {
+    match at {
+        None => std::future::pending().await,
+        Some(at) if at <= tokio::time::Instant::now() => {}
+        Some(at) => tokio::time::sleep_until(at).await,
+    }
 }
 
 impl RosNode {
@@ -289,12 +322,15 @@ impl RosNode {
         })
     }
 
-    /// Resolves with the reason once the spinner has stopped (the node
-    /// then serves no parameters, graph events or sim time: it must stop).
-    /// Taken once, by the node program's event loop.
-    pub fn spinner_stopped(&mut self) -> impl std::future::Future<Output = String> + Unpin {
+    /// Resolves, with the error that stops the node, once the spinner has
+    /// stopped (the node then serves no parameters, graph events or sim
+    /// time). Taken once, by the node program's event loop.
+    pub fn spinner_stopped(&mut self) -> impl std::future::Future<Output = anyhow::Error> + Unpin {
         let rx = self.spinner_stopped.take().expect("spinner_stopped is taken once");
-        Box::pin(async move { rx.await.unwrap_or_else(|_| "its thread ended".to_owned()) })
+        Box::pin(async move {
+            let why = rx.await.unwrap_or_else(|_| "its thread ended".to_owned());
+            anyhow!("the ROS 2 spinner stopped: {why}")
+        })
     }
 
     /// Every parameter set (name and value, at start and through the
@@ -381,44 +417,42 @@ impl RosNode {
 
     /// Hands a received sample to `accept`, which says why a sample is
     /// unusable (`Err`); an unusable or undecodable sample is dropped with a
-    /// warning about `what`, and the node keeps running.
+    /// warning about `what` (formatted only then), and the node keeps
+    /// running.
     pub fn accept_sample<M>(
         &self,
         sample: ros2_client::ReadResult<(M, ros2_client::MessageInfo)>,
-        what: &str,
+        what: std::fmt::Arguments<'_>,
         accept: impl FnOnce(M) -> Result<(), String>,
     ) {
-        let why = match sample {
-            Ok((m, _)) => match accept(m) {
-                Ok(()) => return,
-                Err(why) => why,
-            },
-            Err(e) => format!("{e:?}"),
-        };
+        match sample {
+            Ok((m, _)) => {
+                if let Err(why) = accept(m) {
+                    self.log_dropped(what, why);
+                }
+            }
+            Err(e) => self.log_dropped(what, format!("{e:?}")),
+        }
+    }
+
+    /// Warns that a malformed `what` was dropped, and why.
+    pub fn log_dropped(&self, what: impl std::fmt::Display, why: impl std::fmt::Display) {
         self.log(LogLevel::Warn, &format!("dropped a malformed {what}: {why}"));
     }
 
     /// Takes every sample already waiting on `sub` (without waiting) and
-    /// hands each to `accept` as `accept_sample` does. Returns whether any
-    /// arrived.
+    /// hands each to `accept` as `accept_sample` does.
     pub fn take_waiting<M: serde::de::DeserializeOwned + 'static>(
         &self,
         sub: &ros2_client::Subscription<M>,
-        what: &str,
+        what: std::fmt::Arguments<'_>,
         mut accept: impl FnMut(M) -> Result<(), String>,
-    ) -> bool {
-        let mut any = false;
+    ) {
         loop {
             match sub.take() {
-                Ok(Some(sample)) => {
-                    any = true;
-                    self.accept_sample(Ok(sample), what, &mut accept);
-                }
-                Ok(None) => return any,
-                Err(e) => {
-                    self.accept_sample::<M>(Err(e), what, |_| Ok(()));
-                    return true;
-                }
+                Ok(Some(sample)) => self.accept_sample(Ok(sample), what, &mut accept),
+                Ok(None) => return,
+                Err(e) => return self.accept_sample::<M>(Err(e), what, |_| Ok(())),
             }
         }
     }
@@ -430,14 +464,14 @@ impl RosNode {
         &self,
         what: &str,
         matched: impl std::future::Future<Output = T>,
-        spinner_stopped: &mut (impl std::future::Future<Output = String> + Unpin),
+        spinner_stopped: &mut (impl std::future::Future<Output = anyhow::Error> + Unpin),
     ) -> anyhow::Result<T> {
         tokio::pin!(matched);
         let started = std::time::Instant::now();
         loop {
             tokio::select! {
                 done = &mut matched => return Ok(done),
-                why = &mut *spinner_stopped => bail!("the ROS 2 spinner stopped: {why}"),
+                stopped = &mut *spinner_stopped => return Err(stopped),
                 _ = tokio::time::sleep(std::time::Duration::from_secs(5)) => self.log(
                     LogLevel::Warn,
                     &format!("still waiting for {what} after {:.0} s", started.elapsed().as_secs_f64()),
