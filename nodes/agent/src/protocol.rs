@@ -119,11 +119,13 @@ impl ControllerProtocol {
     }
 
     /// What to send, publish or log next.
+    #[inline]
     pub fn poll_output(&mut self) -> Option<ControllerOutput> {
         self.outputs.pop_front()
     }
 
     /// The simulated time at which a retry is due.
+    #[inline]
     pub fn poll_timeout(&self) -> Option<f64> {
         match self.phase {
             Phase::Retry { at } => Some(at),

@@ -163,10 +163,9 @@ impl Engine {
                         c.handle_timeout(t);
                     }
                 }
-                for uav in 0..self.controllers.len() {
-                    let p = self.physics.positions()[uav];
-                    self.server.handle_pose(uav, t, p).expect("the physics' own poses are well formed");
-                }
+                self.server
+                    .handle_tick(t, self.physics.positions())
+                    .expect("the physics' own poses are well formed");
             }
         }
         let mut ack = None;

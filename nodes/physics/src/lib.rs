@@ -126,11 +126,13 @@ impl PhysicsSim {
     }
 
     /// Simulated time, s: ticks times dt, so it does not drift by summation.
+    #[inline]
     pub fn time(&self) -> f64 {
         self.tick as f64 * self.params.dt
     }
 
     /// Measured positions, by UAV id.
+    #[inline]
     pub fn positions(&self) -> &[Point3<f64>] {
         &self.positions
     }

@@ -161,16 +161,19 @@ impl PhysicsProtocol {
     }
 
     /// Measured positions, by UAV id.
+    #[inline]
     pub fn positions(&self) -> &[Point3<f64>] {
         self.sim.positions()
     }
 
     /// Simulated time, s.
+    #[inline]
     pub fn time(&self) -> f64 {
         self.sim.time()
     }
 
     /// Whether the duration is over (the node stops).
+    #[inline]
     pub fn is_finished(&self) -> bool {
         self.finished
     }
@@ -331,6 +334,7 @@ impl PhysicsProtocol {
     }
 
     /// What to publish next.
+    #[inline]
     pub fn poll_output(&mut self) -> Option<PhysicsOutput> {
         self.outputs.pop_front()
     }

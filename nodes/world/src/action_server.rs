@@ -134,6 +134,7 @@ impl ActionServer {
     }
 
     /// The world (bubbles, collisions).
+    #[inline]
     pub fn world(&self) -> &World {
         &self.world
     }
@@ -160,6 +161,7 @@ impl ActionServer {
     }
 
     /// The move a UAV is executing.
+    #[inline]
     pub fn active_move(&self, uav: usize) -> Option<&ActiveMove> {
         self.active.get(uav).and_then(Option::as_ref)
     }

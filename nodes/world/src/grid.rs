@@ -123,12 +123,14 @@ impl Grid {
     }
 
     /// Whether the cell lies on the grid.
+    #[inline]
     pub fn contains(&self, c: Cell) -> bool {
         let inside = |i: i32, n: u32| i >= 0 && (i as i64) < n as i64;
         inside(c.ix, self.size[0]) && inside(c.iy, self.size[1]) && inside(c.iz, self.size[2])
     }
 
     /// The way-point's position, metres.
+    #[inline]
     pub fn position(&self, c: Cell) -> Point3<f64> {
         let s = self.spacing;
         Point3::new(
@@ -154,6 +156,7 @@ impl Grid {
     /// [`Grid::nearest_cell`], checked first against the cell of the last
     /// position (`previous`): a UAV stays in its cell for many ticks, and
     /// the check needs no rounding.
+    #[inline]
     pub fn nearest_cell_from(&self, p: &Point3<f64>, previous: Cell) -> Cell {
         // Inside the previous cell's box shrunk by a margin far above the
         // rounding error of nearest_cell's arithmetic: the same cell.
@@ -185,6 +188,7 @@ impl Grid {
     }
 
     /// The dense index of a cell: (ix * ny + iy) * nz + iz.
+    #[inline]
     pub fn cell_index(&self, c: Cell) -> u64 {
         let [_, ny, nz] = self.size.map(u64::from);
         (c.ix as u64 * ny + c.iy as u64) * nz + c.iz as u64

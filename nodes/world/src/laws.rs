@@ -112,6 +112,7 @@ impl World {
     }
 
     /// Collision events each UAV took part in (each event counts for both).
+    #[inline]
     pub fn uav_collisions(&self) -> &[u32] {
         &self.uav_collisions
     }
@@ -122,6 +123,7 @@ impl World {
     }
 
     /// The thesis's time_reward of bubble `i` at time `t`.
+    #[inline]
     pub fn time_reward(&self, i: usize, t: f64) -> TimeReward {
         let b = &self.bubbles[i];
         match b.popped_at {
@@ -193,12 +195,13 @@ impl World {
         self.popped.retain(|&i| {
             let b = &mut bubbles[i];
             let due = b.popped_at.is_some_and(|at| t - at + TIME_EPSILON >= relapse_time);
-            let clear = positions.iter().all(|p| (p - b.position).norm() >= r);
-            if due && clear {
+            // The distances only once the relapse time has passed.
+            let relapse = due && positions.iter().all(|p| (p - b.position).norm() >= r);
+            if relapse {
                 b.available = true;
                 relapses.push(i);
             }
-            !(due && clear)
+            !relapse
         });
         relapses.sort_unstable();
     }

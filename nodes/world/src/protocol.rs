@@ -332,6 +332,7 @@ impl ActionServerProtocol {
     }
 
     /// The laws, moves and credits.
+    #[inline]
     pub fn core(&self) -> &ActionServer {
         &self.core
     }
@@ -369,6 +370,7 @@ impl ActionServerProtocol {
 
     /// UAV `uav`'s state as last published ([`ServerOutput::State`]), as a
     /// controller needs it; `None` before the first.
+    #[inline]
     pub fn state_update(&self, uav: usize) -> Option<StateUpdate> {
         self.published[uav].map(|p| p.update)
     }
@@ -392,6 +394,7 @@ impl ActionServerProtocol {
     }
 
     /// What to publish, send or log next.
+    #[inline]
     pub fn poll_output(&mut self) -> Option<ServerOutput> {
         self.outputs.pop_front()
     }
@@ -425,6 +428,26 @@ impl ActionServerProtocol {
             self.latest.iter_mut().for_each(|l| *l = None);
             self.outputs.push_back(ServerOutput::TickAck { t });
         }
+        Ok(())
+    }
+
+    /// Every UAV's pose of the tick at `t` at once, `positions` by UAV id,
+    /// as the in-process engine has them: the same as [`Self::handle_pose`]
+    /// for each UAV in id order, without the assembly queues when no
+    /// earlier tick is still being assembled.
+    pub fn handle_tick(&mut self, t: f64, positions: &[Point3<f64>]) -> Result<(), String> {
+        let direct = positions.len() == self.uav_count()
+            && t > self.now
+            && t.is_finite()
+            && positions.iter().all(|p| p.iter().all(|v| v.is_finite()))
+            && self.arriving.iter().all(VecDeque::is_empty);
+        if !direct {
+            return positions.iter().enumerate().try_for_each(|(uav, p)| self.handle_pose(uav, t, *p));
+        }
+        for (latest, p) in self.latest.iter_mut().zip(positions) {
+            *latest = Some((t, *p));
+        }
+        self.tick(t);
         Ok(())
     }
 
@@ -760,6 +783,33 @@ mod tests {
         assert!(has(&out, |o| matches!(o, ServerOutput::Bubbles)));
         assert!(s.handle_pose(0, 0.02, p(f64::NAN, 0.0, 0.0)).is_err(), "a malformed pose is refused");
         assert!(s.handle_pose(2, 0.02, p(0.0, 0.0, 0.0)).is_err());
+    }
+
+    #[test]
+    fn a_whole_tick_at_once_is_its_poses_one_by_one() {
+        let (mut by_pose, mut by_tick) = (server(2, true), server(2, true));
+        let mut at = [p(-2.0, 1.0, 2.0), p(-1.0, 1.0, 3.0)];
+        for k in 0..200 {
+            let t = f64::from(k) * 0.02;
+            if k == 1 {
+                for s in [&mut by_pose, &mut by_tick] {
+                    assert!(s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveBackward))).accepted);
+                    assert!(s.handle_goal(1, DOWN, Ok(MoveGoal::Step(Move::MoveDown))).accepted);
+                }
+            }
+            // Both fly towards their way-points, and one pose arrives early.
+            at[0].y -= 0.01;
+            at[1].z -= 0.01;
+            by_tick.handle_tick(t, &at).unwrap();
+            assert_eq!(outputs(&mut by_tick), tick(&mut by_pose, t, &at), "t = {t}");
+            assert_eq!(by_tick.positions(), by_pose.positions());
+        }
+        // With a pose of a later tick waiting, the whole tick takes the queue.
+        by_pose.handle_pose(0, 4.02, at[0]).unwrap();
+        by_tick.handle_pose(0, 4.02, at[0]).unwrap();
+        by_tick.handle_tick(4.0, &at).unwrap();
+        assert_eq!(outputs(&mut by_tick), tick(&mut by_pose, 4.0, &at));
+        assert!(by_tick.handle_tick(4.04, &[p(f64::NAN, 0.0, 0.0), at[1]]).is_err());
     }
 
     #[test]

@@ -4,6 +4,9 @@
 
 use nalgebra::Point3;
 
+/// Up to this many points a query reads them all instead of searching.
+const LINEAR_SCAN_MAX: usize = 16;
+
 /// A static set of points (the bubbles' registered places) indexed by x.
 #[derive(Debug, Clone, Default)]
 pub struct ProximityIndex {
@@ -47,6 +50,22 @@ impl ProximityIndex {
     /// Calls `found(id, distance)` for every point strictly closer than `r`
     /// to `p`, in increasing x; returns the window size k that was checked.
     pub fn for_each_within(&self, p: &Point3<f64>, r: f64, mut found: impl FnMut(u32, f64)) -> usize {
+        if self.by_x.len() <= LINEAR_SCAN_MAX {
+            // A few points: reading them all costs less than the two binary
+            // searches; the window test keeps the answer and the order.
+            let (lo, hi, r2) = (p.x - r, p.x + r, r * r);
+            let mut k = 0;
+            for (q, id) in &self.by_x {
+                if q.x >= lo && q.x <= hi {
+                    k += 1;
+                    let d2 = (q - p).norm_squared();
+                    if d2 < r2 {
+                        found(*id, d2.sqrt());
+                    }
+                }
+            }
+            return k;
+        }
         let window = self.x_window(p.x, r);
         let r2 = r * r;
         for (q, id) in window {
