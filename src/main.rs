@@ -16,6 +16,7 @@ mod dds_engine;
 mod figures;
 mod launch;
 mod report;
+mod sweep;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -38,6 +39,9 @@ struct Cli {
 enum Command {
     /// Run the thesis's experiment: every algorithm over every start pair (the default).
     Experiment(ExperimentArgs),
+    /// Run the experiment at every point of a grid of configuration values and every seed
+    /// (resumable; --shard splits it across machines; `sweep merge` joins the shards).
+    Sweep(sweep::SweepCommand),
     /// Measure the experiment's wall time, the HTN planner and the proximity index.
     Bench(bench::BenchArgs),
     /// Run one episode as the four ROS 2 nodes over DDS (physics, action_server, two uav_controllers).
@@ -142,15 +146,21 @@ impl ExperimentArgs {
     }
 }
 
-fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
-    let config = args.config()?;
-    let specs = episode_specs(&config);
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(specs.len() as u64) };
+/// The progress bar of a run of `episodes` episodes (hidden with `--quiet`).
+pub(crate) fn episode_bar(episodes: usize, quiet: bool) -> ProgressBar {
+    let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(episodes as u64) };
     bar.set_style(
         ProgressStyle::with_template("{spinner} episodes {pos}/{len} [{bar:40}] {elapsed_precise} eta {eta}")
             .expect("a valid template")
             .progress_chars("=> "),
     );
+    bar
+}
+
+fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
+    let config = args.config()?;
+    let specs = episode_specs(&config);
+    let bar = episode_bar(specs.len(), args.quiet);
     let started = Instant::now();
     let episodes = match args.engine {
         EngineKind::Inproc => match &args.bags {
@@ -191,6 +201,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         None => run_experiment(&cli.experiment),
         Some(Command::Experiment(args)) => run_experiment(args),
+        Some(Command::Sweep(command)) => sweep::run(command),
         Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Launch(args)) => launch::run(args),
         Some(Command::Bag(command)) => bags::run(command),

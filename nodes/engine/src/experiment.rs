@@ -216,19 +216,60 @@ pub fn compare(
 ) -> Comparison {
     let xs: Vec<f64> = of_algorithm(episodes, a).into_iter().map(|r| metric(r, metric_name)).collect();
     let ys: Vec<f64> = of_algorithm(episodes, b).into_iter().map(|r| metric(r, metric_name)).collect();
-    let (sa, sb) = (Summary::of(&xs), Summary::of(&ys));
+    compare_values(a, b, metric_name, &xs, &ys)
+}
+
+/// Compares `a`'s values `xs` of `metric` with `b`'s values `ys`.
+pub fn compare_values(
+    a: Algorithm,
+    b: Algorithm,
+    metric: &'static str,
+    xs: &[f64],
+    ys: &[f64],
+) -> Comparison {
+    let (sa, sb) = (Summary::of(xs), Summary::of(ys));
     Comparison {
         a,
         b,
-        metric: metric_name,
+        metric,
         mean_a: sa.mean,
         mean_b: sb.mean,
         sd_a: sa.sd,
         sd_b: sb.sd,
-        welch_p: welch_t_test(&xs, &ys),
-        mann_whitney_p: mann_whitney_u_test(&xs, &ys),
-        brown_forsythe_p: brown_forsythe_test(&[&xs, &ys]),
+        welch_p: welch_t_test(xs, ys),
+        mann_whitney_p: mann_whitney_u_test(xs, ys),
+        brown_forsythe_p: brown_forsythe_test(&[xs, ys]),
     }
+}
+
+/// The thesis's three claims from the comparisons of q_htn against q on
+/// the summed cumulative reward and on the states visited.
+pub fn claims_of(reward: &Comparison, states: &Comparison) -> Vec<Claim> {
+    let claim = |claim, c: &Comparison, test, p: f64, direction_as_thesis: bool| Claim {
+        claim,
+        metric: c.metric,
+        test,
+        p,
+        direction_as_thesis,
+        holds: direction_as_thesis && p < ALPHA,
+    };
+    vec![
+        claim("planning collects more", reward, "welch", reward.welch_p, reward.mean_a > reward.mean_b),
+        claim(
+            "planning explores fewer states",
+            states,
+            "welch",
+            states.welch_p,
+            states.mean_a < states.mean_b,
+        ),
+        claim(
+            "planning varies less with the starting points",
+            reward,
+            "brown_forsythe",
+            reward.brown_forsythe_p,
+            reward.sd_a < reward.sd_b,
+        ),
+    ]
 }
 
 /// Summarizes an experiment's episodes.
@@ -253,38 +294,10 @@ pub fn summarize(config: &Config, episodes: &[EpisodeResult]) -> ExperimentSumma
         .collect();
     let find =
         |m: &str| comparisons.iter().find(|c| c.a == Algorithm::QHtn && c.b == Algorithm::Q && c.metric == m);
-    let mut claims = Vec::new();
-    if let (Some(reward), Some(states)) = (find("cumulative_reward_sum"), find("states_visited_mean")) {
-        let claim = |claim, c: &Comparison, test, p: f64, direction_as_thesis: bool| Claim {
-            claim,
-            metric: c.metric,
-            test,
-            p,
-            direction_as_thesis,
-            holds: direction_as_thesis && p < ALPHA,
-        };
-        claims.push(claim(
-            "planning collects more",
-            reward,
-            "welch",
-            reward.welch_p,
-            reward.mean_a > reward.mean_b,
-        ));
-        claims.push(claim(
-            "planning explores fewer states",
-            states,
-            "welch",
-            states.welch_p,
-            states.mean_a < states.mean_b,
-        ));
-        claims.push(claim(
-            "planning varies less with the starting points",
-            reward,
-            "brown_forsythe",
-            reward.brown_forsythe_p,
-            reward.sd_a < reward.sd_b,
-        ));
-    }
+    let claims = match (find("cumulative_reward_sum"), find("states_visited_mean")) {
+        (Some(reward), Some(states)) => claims_of(reward, states),
+        _ => Vec::new(),
+    };
     ExperimentSummary { algorithms, comparisons, claims }
 }
 

@@ -9,6 +9,7 @@ pub mod experiment;
 pub mod metrics;
 pub mod seeds;
 pub mod stats;
+pub mod sweep;
 
 pub use config::{Config, ConfigError, ExperimentConfig};
 pub use episode::{

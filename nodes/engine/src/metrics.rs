@@ -67,6 +67,16 @@ impl EpisodeResult {
         self.last().uavs.iter().map(|u| u.pops).sum()
     }
 
+    /// Sum over UAVs of the pops at the last sample no later than `t`
+    /// (0 before the first).
+    pub fn pops_sum_at(&self, t: f64) -> u32 {
+        self.samples
+            .iter()
+            .take_while(|s| s.t <= t + 1e-9)
+            .last()
+            .map_or(0, |s| s.uavs.iter().map(|u| u.pops).sum())
+    }
+
     /// Mean over UAVs of the final states visited.
     pub fn states_visited_mean(&self) -> f64 {
         let u = &self.last().uavs;
