@@ -15,6 +15,7 @@ mod bench;
 mod dds_engine;
 mod figures;
 mod launch;
+mod limit;
 mod report;
 mod sweep;
 
@@ -42,6 +43,8 @@ enum Command {
     /// Run the experiment at every point of a grid of configuration values and every seed
     /// (resumable; --shard splits it across machines; `sweep merge` joins the shards).
     Sweep(sweep::SweepCommand),
+    /// The most pops any policy could collect in the configured world (an upper bound), and what it assumes.
+    Limit(limit::LimitArgs),
     /// Measure the experiment's wall time, the HTN planner and the proximity index.
     Bench(bench::BenchArgs),
     /// Run one episode as the four ROS 2 nodes over DDS (physics, action_server, two uav_controllers).
@@ -181,13 +184,14 @@ fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     bar.finish_and_clear();
     let summary = summarize(&config, &episodes);
+    let bound = perpetua_engine::limit::limit(&config);
     let threads = match (args.engine, args.jobs) {
         (_, 0) => rayon::current_num_threads(),
         (_, j) => j,
     };
     let run = report::RunInfo { wall_s, threads };
-    print!("{}", report::table(&config, &summary, &run));
-    report::write_all(&args.out, &config, &summary, &episodes, &run)
+    print!("{}", report::table(&config, &summary, &run, &bound));
+    report::write_all(&args.out, &config, &summary, &episodes, &run, &bound)
         .with_context(|| format!("writing the results to {}", args.out.display()))?;
     println!(
         "results written to {}/ (summary.json, summary.md, episodes.csv, timeseries.csv, figures/)",
@@ -197,11 +201,18 @@ fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
+    // Output piped into `head` ends quietly, as other command-line tools do,
+    // not with a panic on the broken pipe.
+    // SAFETY: called before any thread starts; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match &cli.command {
         None => run_experiment(&cli.experiment),
         Some(Command::Experiment(args)) => run_experiment(args),
         Some(Command::Sweep(command)) => sweep::run(command),
+        Some(Command::Limit(args)) => limit::run(args),
         Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Launch(args)) => launch::run(args),
         Some(Command::Bag(command)) => bags::run(command),

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use perpetua_agent::Algorithm;
 use perpetua_engine::experiment::{AlgorithmSummary, Comparison, ExperimentSummary, THESIS_FIGURES};
+use perpetua_engine::limit::{Limit, LimitError};
 use perpetua_engine::stats::Summary;
 use perpetua_engine::{Config, EpisodeResult};
 use serde_json::{json, Map, Value};
@@ -33,6 +34,7 @@ fn algorithm_json(a: &AlgorithmSummary) -> Value {
     }
     m.insert("states_visited_mean".into(), stat_json(&a.states_visited_mean));
     m.insert("collisions".into(), stat_json(&a.collisions));
+    m.insert("final_pop_rate".into(), stat_json(&a.final_pop_rate));
     m.insert("off_target_pop_share".into(), json!(a.off_target_pop_share));
     m.insert("failed_moves".into(), json!(a.failed_moves));
     m.insert("source_shares".into(), json!(a.source_shares));
@@ -40,7 +42,12 @@ fn algorithm_json(a: &AlgorithmSummary) -> Value {
 }
 
 /// summary.json (SPEC section 7 and more).
-pub(crate) fn summary_json(config: &Config, summary: &ExperimentSummary, run: &RunInfo) -> Value {
+pub(crate) fn summary_json(
+    config: &Config,
+    summary: &ExperimentSummary,
+    run: &RunInfo,
+    limit: &Result<Limit, LimitError>,
+) -> Value {
     let algorithms: Map<String, Value> =
         summary.algorithms.iter().map(|a| (a.algorithm.name().to_owned(), algorithm_json(a))).collect();
     json!({
@@ -54,6 +61,10 @@ pub(crate) fn summary_json(config: &Config, summary: &ExperimentSummary, run: &R
         "comparisons": summary.comparisons,
         "claims": summary.claims,
         "thesis": THESIS_FIGURES,
+        "limit": match limit {
+            Ok(l) => serde_json::to_value(l).unwrap_or(Value::Null),
+            Err(e) => json!({ "error": e.to_string() }),
+        },
     })
 }
 
@@ -111,7 +122,12 @@ fn comparison_rows(comparisons: &[Comparison]) -> String {
 
 /// The table of results beside the thesis's figures, the tests and the
 /// verdict on each claim, as Markdown (also what is printed).
-pub(crate) fn table(config: &Config, summary: &ExperimentSummary, run: &RunInfo) -> String {
+pub(crate) fn table(
+    config: &Config,
+    summary: &ExperimentSummary,
+    run: &RunInfo,
+    limit: &Result<Limit, LimitError>,
+) -> String {
     let episodes: usize = summary.algorithms.iter().map(|a| a.episodes).sum();
     let mut s = String::new();
     let _ = writeln!(
@@ -124,15 +140,15 @@ pub(crate) fn table(config: &Config, summary: &ExperimentSummary, run: &RunInfo)
     let _ = writeln!(
         s,
         "| algorithm | episodes | cumulative reward, sum of UAVs: mean [min, max] sd | pops, sum: mean [min, max] sd | \
-         states visited ({}) | collisions | off-target pops | thesis |",
+         states visited ({}) | collisions | off-target pops | pops/s, last 60 s (share of the limit) | thesis |",
         states_header.join(" / ")
     );
-    s.push_str("|---|---|---|---|---|---|---|---|\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|\n");
     for a in &summary.algorithms {
         let states: Vec<String> = a.states_visited.iter().map(|v| format!("{:.1}", v.mean)).collect();
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {:.2} | {:.1}% | {} |",
+            "| {} | {} | {} | {} | {} | {:.2} | {:.1}% | {} | {} |",
             a.algorithm,
             a.episodes,
             fmt_stat(&a.cumulative_reward_sum),
@@ -140,8 +156,21 @@ pub(crate) fn table(config: &Config, summary: &ExperimentSummary, run: &RunInfo)
             states.join(" / "),
             a.collisions.mean,
             100.0 * a.off_target_pop_share,
+            crate::limit::share(a.final_pop_rate.mean, limit),
             thesis_cell(a.algorithm)
         );
+    }
+    match limit {
+        Ok(l) => {
+            let _ = writeln!(
+                s,
+                "\nThe limit: {:.3} pops/s, the most any policy collects here in the hop model (perpetua limit says what it assumes).",
+                l.pops_per_s
+            );
+        }
+        Err(e) => {
+            let _ = writeln!(s, "\nNo limit for this world: {e}");
+        }
     }
     if !summary.comparisons.is_empty() {
         s.push_str("\nTwo-sided tests, alpha = 0.05:\n\n");
@@ -257,11 +286,12 @@ pub(crate) fn write_all(
     summary: &ExperimentSummary,
     episodes: &[EpisodeResult],
     run: &RunInfo,
+    limit: &Result<Limit, LimitError>,
 ) -> anyhow::Result<()> {
     fs::create_dir_all(out.join("figures"))?;
-    let json = serde_json::to_string_pretty(&summary_json(config, summary, run))?;
+    let json = serde_json::to_string_pretty(&summary_json(config, summary, run, limit))?;
     fs::write(out.join("summary.json"), json + "\n")?;
-    let md = format!("# perpetua experiment\n\n{}", table(config, summary, run));
+    let md = format!("# perpetua experiment\n\n{}", table(config, summary, run, limit));
     fs::write(out.join("summary.md"), md)?;
     fs::write(out.join("episodes.csv"), episodes_csv(episodes))?;
     fs::write(out.join("timeseries.csv"), timeseries_csv(episodes))?;

@@ -316,13 +316,18 @@ fn finish(dir: &Path, plan: &SweepPlan, units: &[(SweepUnit, Config)]) -> anyhow
         rows.extend(read_unit(&units_dir.join(unit.file_name()), plan, unit, episode_specs(config).len())?);
     }
     write_atomically(&dir.join("sweep.csv"), &unit_csv(plan, &rows))?;
-    let points = summarize_points(plan, &rows);
+    let mut points = summarize_points(plan, &rows);
+    // Each point's limit (the seed does not change it).
+    for (point, (_, config)) in points.iter_mut().zip(units.iter().step_by(plan.seeds.len())) {
+        point.limit_pops_per_s = perpetua_engine::limit::limit(config).ok().map(|l| l.pops_per_s);
+    }
     write_atomically(&dir.join("points.csv"), &points_csv(plan, &points))?;
     write_atomically(&dir.join("points.json"), &(serde_json::to_string_pretty(&points)? + "\n"))?;
     let figures_dir = dir.join("figures");
     fs::create_dir_all(&figures_dir)?;
     let drawn = figures::sweep(&figures_dir, plan, &points)?;
     print!("{}", claims_table(plan, &points));
+    print!("{}", shares_table(plan, &points));
     println!(
         "results written to {}/ (sweep.csv, points.csv, points.json{})",
         dir.display(),
@@ -363,6 +368,30 @@ fn claims_table(plan: &SweepPlan, points: &[perpetua_engine::sweep::PointSummary
             .collect();
         let cells = if cells.is_empty() { vec!["n/a (needs q and q_htn)".to_owned(); 3] } else { cells };
         s.push_str(&format!("| {} | {} |\n", p.values.join(" | "), cells.join(" | ")));
+    }
+    s
+}
+
+/// Each algorithm's pop rate in the last 60 s as a share of the point's
+/// limit, as a Markdown table.
+fn shares_table(plan: &SweepPlan, points: &[perpetua_engine::sweep::PointSummary]) -> String {
+    let keys: Vec<&str> = plan.axes.iter().map(|a| a.key.as_str()).collect();
+    let names: Vec<&str> = plan.algorithms.iter().map(|a| a.name()).collect();
+    let mut s = format!("\n| {} | limit, pops/s | {} |\n", keys.join(" | "), names.join(" | "));
+    s.push_str(&format!("|{}---|{}\n", "---|".repeat(keys.len()), "---|".repeat(names.len())));
+    for p in points {
+        let cells: Vec<String> = p
+            .algorithms
+            .iter()
+            .map(|a| match p.limit_pops_per_s {
+                Some(l) if l > 0.0 => {
+                    format!("{:.3} ({:.0}%)", a.final_pop_rate.mean, 100.0 * a.final_pop_rate.mean / l)
+                }
+                _ => format!("{:.3}", a.final_pop_rate.mean),
+            })
+            .collect();
+        let limit = p.limit_pops_per_s.map_or("n/a".to_owned(), |l| format!("{l:.3}"));
+        s.push_str(&format!("| {} | {limit} | {} |\n", p.values.join(" | "), cells.join(" | ")));
     }
     s
 }

@@ -22,6 +22,8 @@ fn the_experiment_writes_every_output_file() {
     assert!(stdout.contains("| q_htn | 30 |"), "{stdout}");
     assert!(stdout.contains("reward ~19 [19, 21]"), "the thesis's figures beside ours: {stdout}");
     assert!(stdout.contains("planning collects more:"), "{stdout}");
+    assert!(stdout.contains("pops/s, last 60 s (share of the limit)"), "{stdout}");
+    assert!(stdout.contains("The limit: 0."), "{stdout}");
 
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -29,6 +31,8 @@ fn the_experiment_writes_every_output_file() {
         assert!(summary.get(key).is_some(), "summary.json lacks {key}");
     }
     assert_eq!(summary["duration_s"], 30.0);
+    assert!(summary["limit"]["pops_per_s"].as_f64().is_some_and(|l| l > 0.0), "{}", summary["limit"]);
+    assert!(summary["algorithms"]["q_htn"]["final_pop_rate"]["mean"].is_number());
     for a in ["q", "q_htn", "random", "htn_only"] {
         let s = &summary["algorithms"][a];
         assert_eq!(s["episodes"], 30, "{a}");
@@ -125,6 +129,40 @@ fn help_documents_every_flag() {
     }
     let o = perpetua(&["--help"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("bench"));
+}
+
+#[test]
+fn the_limit_gives_its_figure_and_what_it_assumes() {
+    let o = perpetua(&["limit"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for says in [
+        "pops/s: the most the 2 UAV(s) of this world can collect together",
+        "the laws alone",
+        "The hop model",
+        "not modelled",
+    ] {
+        assert!(stdout.contains(says), "{says}: {stdout}");
+    }
+    let o = perpetua(&["limit", "--json", "--set", "physics.v_max=0.8"]);
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (faster, per_uav) = (json["pops_per_s"].as_f64().unwrap(), json["uav_pops_per_s"].as_f64().unwrap());
+    let o = perpetua(&["limit", "--json"]);
+    let default: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(faster > default["pops_per_s"].as_f64().unwrap(), "faster UAVs can collect more");
+    assert!(faster <= 2.0 * per_uav + 1e-12 && faster <= json["laws_pops_per_s"].as_f64().unwrap());
+
+    let large = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_scripts/worlds/large.toml");
+    let o = perpetua(&["limit", "--world", large]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("no bound for this world") && stderr(&o).contains("states per UAV"),
+        "{}",
+        stderr(&o)
+    );
+    let o = perpetua(&["limit", "--set", "world.acceptance_radius=-1"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("world.acceptance_radius"), "{}", stderr(&o));
 }
 
 #[test]

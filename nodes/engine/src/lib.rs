@@ -6,6 +6,7 @@
 pub mod config;
 pub mod episode;
 pub mod experiment;
+pub mod limit;
 pub mod metrics;
 pub mod seeds;
 pub mod stats;

@@ -67,6 +67,18 @@ impl EpisodeResult {
         self.last().uavs.iter().map(|u| u.pops).sum()
     }
 
+    /// Summed pops in the last `window_s` simulated seconds (after the
+    /// sample `window_s` before the end; the whole episode if shorter).
+    pub fn pops_in_last(&self, window_s: f64) -> u32 {
+        self.pops_sum() - self.pops_sum_at(self.last().t - window_s)
+    }
+
+    /// Summed pops per second in the last `window_s` seconds (or the whole
+    /// episode if shorter).
+    pub fn pop_rate_in_last(&self, window_s: f64) -> f64 {
+        f64::from(self.pops_in_last(window_s)) / self.last().t.clamp(f64::MIN_POSITIVE, window_s)
+    }
+
     /// Sum over UAVs of the pops at the last sample no later than `t`
     /// (0 before the first).
     pub fn pops_sum_at(&self, t: f64) -> u32 {

@@ -318,7 +318,7 @@ impl SweepRow {
                     collisions: last.collisions,
                     off_target_pops: e.off_target_pops,
                     failed_moves: e.failed_moves,
-                    pops_last_60s: e.pops_sum() - e.pops_sum_at(last.t - FINAL_WINDOW_S),
+                    pops_last_60s: e.pops_in_last(FINAL_WINDOW_S),
                     duration_s: last.t,
                 }
             })
@@ -447,6 +447,8 @@ pub struct PointSummary {
     pub algorithms: Vec<PointAlgorithm>,
     /// The thesis's claims (when q and q_htn both ran).
     pub claims: Vec<PointClaim>,
+    /// The point's limit ([`crate::limit`]), pops/s, when computed.
+    pub limit_pops_per_s: Option<f64>,
 }
 
 fn cohen_d(c: &Comparison, na: usize, nb: usize) -> f64 {
@@ -516,7 +518,7 @@ impl PointSummary {
             }
         }
         let seeds = seeds.len();
-        Self { values: values.to_vec(), seeds, algorithms, claims }
+        Self { values: values.to_vec(), seeds, algorithms, claims, limit_pops_per_s: None }
     }
 }
 
@@ -540,6 +542,7 @@ pub fn points_csv(plan: &SweepPlan, points: &[PointSummary]) -> String {
     for m in ["cumulative_reward_sum", "pops_sum", "states_visited_mean", "final_pop_rate"] {
         let _ = write!(s, ",{m}_mean,{m}_ci_low,{m}_ci_high");
     }
+    s.push_str(",limit_pops_per_s,final_pop_rate_share_of_limit");
     for c in ["collects_more", "fewer_states", "varies_less"] {
         let _ = write!(s, ",{c}_p,{c}_holds,{c}_effect,{c}_seeds_holding");
     }
@@ -552,6 +555,12 @@ pub fn points_csv(plan: &SweepPlan, points: &[PointSummary]) -> String {
             let _ = write!(s, "{},{},{}", p.seeds, a.algorithm, a.cumulative_reward_sum.n);
             for m in [&a.cumulative_reward_sum, &a.pops_sum, &a.states_visited_mean, &a.final_pop_rate] {
                 let _ = write!(s, ",{},{},{}", m.mean, m.low, m.high);
+            }
+            match p.limit_pops_per_s {
+                Some(l) => {
+                    let _ = write!(s, ",{l},{}", a.final_pop_rate.mean / l);
+                }
+                None => s.push_str(",,"),
             }
             if p.claims.is_empty() {
                 s.push_str(&",".repeat(12));
