@@ -67,7 +67,8 @@ fn run_episode(
 ) -> anyhow::Result<EpisodeResult> {
     // A fresh domain per episode: nothing of the last one's transient-local
     // topics is heard again, and episodes running side by side do not meet.
-    let domain = ((usize::from(base) + i % 50) % 233) as u16;
+    // Below 102: ROS 2 warns that higher domains' ports may clash on Linux.
+    let domain = ((usize::from(base) + i % 50) % 102) as u16;
     let mut watcher = EpisodeWatcher::new(domain, spec.starts.len())?;
     let episode = Episode {
         config,

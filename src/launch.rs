@@ -224,10 +224,33 @@ pub(crate) fn spawn(
         if quiet {
             cmd.stderr(std::process::Stdio::null());
         }
+        die_with_parent(&mut cmd);
         let child = cmd.spawn().with_context(|| format!("starting node {name}"))?;
         nodes.push(Running { name: name.clone(), child });
     }
     Ok(nodes)
+}
+
+/// Makes the child get SIGTERM when this process dies, whatever kills it
+/// (SIGKILL included), so that no node outlives its launcher; the node
+/// then leaves the graph as on any SIGTERM.
+fn die_with_parent(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    let parent = std::process::id() as libc::pid_t;
+    // SAFETY: prctl and getppid are async-signal-safe, as a function run
+    // between fork and exec must be.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The parent died before the death signal was armed.
+            if libc::getppid() != parent {
+                return Err(std::io::Error::other("the launcher is gone"));
+            }
+            Ok(())
+        });
+    }
 }
 
 /// Waits until the physics ends its episode (`Ok`), a node dies (`Err`

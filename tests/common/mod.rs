@@ -13,9 +13,11 @@ use ros2_client::{Context, Name, Node, NodeName, NodeOptions, QosProfile};
 
 /// A domain id for test number `test` (0 to 7) of a test binary: tests
 /// running in parallel do not hear each other, nor another checkout's
-/// tests run at the same time, unless their process ids meet modulo 25.
+/// tests run at the same time, unless their process ids meet modulo 11.
+/// The ids stay from 10 to 97: above 101 ROS 2 warns that the ports of a
+/// domain may clash with others' on Linux.
 pub fn domain(test: u16) -> u16 {
-    (std::process::id() % 25) as u16 * 8 + test % 8 + 10
+    (std::process::id() % 11) as u16 * 8 + test % 8 + 10
 }
 
 /// The perpetua executable.

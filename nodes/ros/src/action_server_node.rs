@@ -264,7 +264,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         ),
     );
 
-    let mut spinner_stopped = ros.spinner_stopped();
+    let mut stop = ros.stop_requests();
     let ros = &ros;
     runtime::block_on(async move {
         let mut waiting_results: HashMap<(usize, perpetua_world::GoalId), Vec<RmwRequestId>> = HashMap::new();
@@ -282,7 +282,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut waited_for = None;
         loop {
             tokio::select! {
-                stopped = &mut spinner_stopped => return Err(stopped),
+                stop = &mut stop => return stop.end(ros),
                 Some((uav, sample)) = poses.next() => {
                     ros.accept_sample(sample, format_args!("pose of UAV {uav}"), |pose| {
                         protocol.handle_pose(uav, seconds(&pose.header.stamp), point3(&pose.pose.position))

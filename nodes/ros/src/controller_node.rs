@@ -124,7 +124,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     )?;
     ros.log(LogLevel::Info, &format!("UAV {uav}, algorithm {algorithm}"));
 
-    let mut spinner_stopped = ros.spinner_stopped();
+    let mut stop = ros.stop_requests();
     let ros = &ros;
     // A state that arrived is handed to the protocol; a malformed one is
     // dropped with a warning.
@@ -143,12 +143,16 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             client.goal_client().wait_for_service(&ros.node),
             client.result_client().wait_for_service(&ros.node),
         );
-        ros.wait_matched(
-            "the move action's goal and result services (the action server)",
-            services,
-            &mut spinner_stopped,
-        )
-        .await?;
+        if let Err(stop) = ros
+            .wait_matched(
+                "the move action's goal and result services (the action server)",
+                services,
+                &mut stop,
+            )
+            .await
+        {
+            return stop.end(ros);
+        }
         let mut states = runtime::indexed_samples(&state_subs);
         let mut clock = runtime::optional_samples(clock_sub.as_ref());
         let mut in_flight = InFlight::None;
@@ -161,7 +165,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 _ => None,
             };
             tokio::select! {
-                stopped = &mut spinner_stopped => return Err(stopped),
+                stop = &mut stop => return stop.end(ros),
                 Some((j, sample)) = states.next() => {
                     ros.accept_sample(sample, format_args!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
                 }

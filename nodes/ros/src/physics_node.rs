@@ -131,7 +131,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         &format!("{n} UAVs, dt {dt} s, clock {}", if external { "external" } else { "internal" }),
     );
 
-    let mut spinner_stopped = ros.spinner_stopped();
+    let mut stop = ros.stop_requests();
     let mut parameter_sets = ros.parameter_sets();
     let publish_poses = |protocol: &PhysicsProtocol, t: f64| -> anyhow::Result<()> {
         for (uav, p) in protocol.positions().iter().enumerate() {
@@ -167,12 +167,12 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         if !external {
             let readers =
                 futures::future::join_all(pose_pubs.iter().map(|p| p.wait_for_subscription(&ros.node)));
-            ros.wait_matched(
-                "a reader of every UAV's pose topic (the action server)",
-                readers,
-                &mut spinner_stopped,
-            )
-            .await?;
+            if let Err(stop) = ros
+                .wait_matched("a reader of every UAV's pose topic (the action server)", readers, &mut stop)
+                .await
+            {
+                return stop.end(&ros);
+            }
         }
         let start = tokio::time::Instant::now();
         let now = || start.elapsed().as_secs_f64();
@@ -195,7 +195,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             let due = protocol.poll_timeout().map(|due| start + Duration::from_secs_f64(due.max(0.0)));
             let resend = protocol.unacknowledged().map(|_| resend_at);
             tokio::select! {
-                stopped = &mut spinner_stopped => return Err(stopped),
+                stop = &mut stop => return stop.end(&ros),
                 Some((uav, sample)) = setpoints.next() => {
                     ros.accept_sample(sample, format_args!("setpoint for UAV {uav}"), |sp| {
                         apply_setpoint(&mut protocol, uav, &sp)

@@ -4,8 +4,9 @@
 //! settable through the parameter services with the same checks,
 //! remapping, ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, logging to
 //! /rosout and stderr, and the spinner running on a thread of its own.
-//! The node programs are tokio tasks: `block_on` runs one, `spinner_stopped`
-//! and `parameter_sets` are events they wait on beside their topics.
+//! The node programs are tokio tasks: `block_on` runs one, `stop_requests`
+//! (SIGINT, SIGTERM or a stopped spinner) and `parameter_sets` are events
+//! they wait on beside their topics.
 
 use std::collections::BTreeMap;
 use std::net::Ipv4Addr;
@@ -176,7 +177,47 @@ pub struct RosNode {
     pub fqn: String,
     declared: Arc<BTreeMap<String, ParameterValue>>,
     spinner_stopped: Option<tokio::sync::oneshot::Receiver<String>>,
+    signalled: Option<tokio::sync::watch::Receiver<bool>>,
     parameter_sets: Option<tokio::sync::mpsc::UnboundedReceiver<(String, ParameterValue)>>,
+    /// Last, so that it drops after `node`, whose drop stops the spinner.
+    _spinner: SpinnerThread,
+}
+
+/// The spinner's thread, joined when the node drops: the spinner holds the
+/// DDS participant too, and only when the last holder lets go does the
+/// participant tell its peers that it and its endpoints are gone (otherwise
+/// they notice only when its lease runs out).
+struct SpinnerThread(Option<std::thread::JoinHandle<()>>);
+
+impl Drop for SpinnerThread {
+    fn drop(&mut self) {
+        if let Some(thread) = self.0.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Why a node program stops before its work is done.
+#[derive(Debug)]
+pub enum Stop {
+    /// SIGINT or SIGTERM: leave the graph cleanly.
+    Signal,
+    /// The ROS 2 spinner stopped: an error that ends the node.
+    Spinner(anyhow::Error),
+}
+
+impl Stop {
+    /// The node program's result: a signal ends it cleanly (said on
+    /// /rosout), a stopped spinner with its error.
+    pub fn end(self, ros: &RosNode) -> anyhow::Result<()> {
+        match self {
+            Stop::Signal => {
+                ros.log(LogLevel::Info, "SIGINT or SIGTERM: leaving the graph");
+                Ok(())
+            }
+            Stop::Spinner(e) => Err(e),
+        }
+    }
 }
 
 /// Runs a node program's future on a tokio runtime of one thread (the
@@ -302,7 +343,7 @@ impl RosNode {
         let mut node = context()?.new_node(node_name, options).context("creating the node")?;
         let spinner = node.spinner().context("starting the spinner")?;
         let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel();
-        std::thread::Builder::new()
+        let spinner = std::thread::Builder::new()
             .name("ros2-spinner".into())
             .spawn(move || {
                 let why = match smol::block_on(spinner.spin()) {
@@ -312,24 +353,44 @@ impl RosNode {
                 let _ = stopped_tx.send(why);
             })
             .context("spawning the spinner thread")?;
+        // SIGINT and SIGTERM end the node cleanly: it leaves the graph, so
+        // that its peers see it go at once. The handler replaces an
+        // inherited "ignore" too (a node started in the background by a
+        // script ignores SIGINT).
+        let (signal_tx, signal_rx) = tokio::sync::watch::channel(false);
+        if let Err(e) = ctrlc::set_handler(move || {
+            let _ = signal_tx.send(true);
+        }) {
+            eprintln!("[Warn] [{fqn}]: no SIGINT and SIGTERM handling: {e}");
+        }
         Ok(Self {
             node,
             names,
             fqn,
             declared,
             spinner_stopped: Some(stopped_rx),
+            signalled: Some(signal_rx),
             parameter_sets: Some(set_rx),
+            _spinner: SpinnerThread(Some(spinner)),
         })
     }
 
-    /// Resolves, with the error that stops the node, once the spinner has
-    /// stopped (the node then serves no parameters, graph events or sim
-    /// time). Taken once, by the node program's event loop.
-    pub fn spinner_stopped(&mut self) -> impl std::future::Future<Output = anyhow::Error> + Unpin {
-        let rx = self.spinner_stopped.take().expect("spinner_stopped is taken once");
+    /// Resolves when the node program must stop before its work is done:
+    /// on SIGINT or SIGTERM, or when the spinner has stopped (the node then
+    /// serves no parameters, graph events or sim time). Taken once, by the
+    /// node program's event loop.
+    pub fn stop_requests(&mut self) -> impl std::future::Future<Output = Stop> + Unpin {
+        let spinner = self.spinner_stopped.take().expect("stop_requests is taken once");
+        let mut signalled = self.signalled.take().expect("stop_requests is taken once");
         Box::pin(async move {
-            let why = rx.await.unwrap_or_else(|_| "its thread ended".to_owned());
-            anyhow!("the ROS 2 spinner stopped: {why}")
+            tokio::select! {
+                why = spinner => {
+                    let why = why.unwrap_or_else(|_| "its thread ended".to_owned());
+                    Stop::Spinner(anyhow!("the ROS 2 spinner stopped: {why}"))
+                }
+                // A closed channel (no handler) never stops the node.
+                Ok(_) = signalled.wait_for(|s| *s) => Stop::Signal,
+            }
         })
     }
 
@@ -464,14 +525,14 @@ impl RosNode {
         &self,
         what: &str,
         matched: impl std::future::Future<Output = T>,
-        spinner_stopped: &mut (impl std::future::Future<Output = anyhow::Error> + Unpin),
-    ) -> anyhow::Result<T> {
+        stop: &mut (impl std::future::Future<Output = Stop> + Unpin),
+    ) -> Result<T, Stop> {
         tokio::pin!(matched);
         let started = std::time::Instant::now();
         loop {
             tokio::select! {
                 done = &mut matched => return Ok(done),
-                stopped = &mut *spinner_stopped => return Err(stopped),
+                stop = &mut *stop => return Err(stop),
                 _ = tokio::time::sleep(std::time::Duration::from_secs(5)) => self.log(
                     LogLevel::Warn,
                     &format!("still waiting for {what} after {:.0} s", started.elapsed().as_secs_f64()),
