@@ -110,8 +110,9 @@ pub(crate) fn info(path: &Path, c: &BagContents) -> String {
     let _ = writeln!(s, "Bag size:          {:.1} KiB", size as f64 / 1024.0);
     let _ = writeln!(s, "Storage id:        mcap");
     let _ = writeln!(s, "Duration:          {}s", stamp(end - start));
-    let _ = writeln!(s, "Start:             {} (simulated time)", stamp(start));
-    let _ = writeln!(s, "End:               {} (simulated time)", stamp(end));
+    let clock = c.clock.map_or("clock not recorded in the bag", |c| c.describe());
+    let _ = writeln!(s, "Start:             {} ({clock})", stamp(start));
+    let _ = writeln!(s, "End:               {} ({clock})", stamp(end));
     let _ = writeln!(s, "Messages:          {}", c.messages.len());
     let width = c.topics.iter().map(|t| t.name.len()).max().unwrap_or(0);
     for (i, t) in c.topics.iter().enumerate() {

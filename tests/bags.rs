@@ -100,6 +100,7 @@ fn independent_readers_decode_every_message_of_a_recorded_bag() {
         Command::new(env!("CARGO_BIN_EXE_perpetua")).args(["bag", "info"]).arg(&bag_dir).output().unwrap();
     let info = String::from_utf8_lossy(&out.stdout);
     assert!(info.contains("Duration:          12.000000000s"), "{info}");
+    assert!(info.contains("Start:             0.000000000 (simulated time)"), "the engine's clock: {info}");
     assert!(info.contains(&format!("Messages:          {n}")), "{info}");
     assert!(
         // Ticks 0 to 600, as the physics node publishes them.
@@ -147,6 +148,12 @@ fn a_torn_bag_is_streamed_and_recovered() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let fixed = bag::read(&repaired).unwrap();
     assert!(fixed.complete);
+    let simulated = Some(bag::BagClock::Simulated);
+    assert_eq!(
+        (full.clock, torn.clock, fixed.clock),
+        (simulated, simulated, simulated),
+        "the clock survives a tear"
+    );
     assert_eq!(fixed.messages.len(), torn.messages.len());
     let want = expected(&repaired, None);
     let stdout = check(&repaired, &want, "complete");
@@ -158,6 +165,7 @@ fn the_sample_bag_in_bags_is_complete() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("bags/sample_q_htn");
     let c = bag::read(&dir).unwrap();
     assert!(c.complete);
+    assert_eq!(c.clock, Some(bag::BagClock::Simulated));
     assert_eq!(c.topics.len(), 13);
     assert!(std::fs::read_to_string(dir.join("metadata.yaml")).unwrap().contains("version: 9"));
 }

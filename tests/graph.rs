@@ -300,6 +300,13 @@ fn a_killed_recorder_leaves_a_readable_bag_that_recover_completes() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let fixed = perpetua_graph::bag::read(&repaired).unwrap();
     assert!(fixed.complete && fixed.messages.len() == torn.messages.len());
+    // A live recording is stamped with receive times, and says so, torn
+    // and recovered alike.
+    let received = Some(perpetua_graph::bag::BagClock::Received);
+    assert_eq!((torn.clock, fixed.clock), (received, received));
+    let out = std::process::Command::new(perpetua()).args(["bag", "info"]).arg(&repaired).output().unwrap();
+    let info = String::from_utf8_lossy(&out.stdout);
+    assert!(info.contains(" (receive time, wall clock)") && !info.contains("simulated"), "{info}");
 
     // SIGTERM (and SIGINT, which the launch sends) finish the bag properly.
     let term_dir = dir.path().join("terminated");

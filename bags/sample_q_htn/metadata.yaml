@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 8000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 1485
+  message_count: 1490
   topics_with_message_count:
     - topic_metadata:
         name: /clock
@@ -22,7 +22,7 @@ rosbag2_bagfile_information:
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 400
+      message_count: 401
     - topic_metadata:
         name: /markers
         type: visualization_msgs/msg/MarkerArray
@@ -70,7 +70,7 @@ rosbag2_bagfile_information:
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 400
+      message_count: 401
     - topic_metadata:
         name: /uav_0/setpoint
         type: geometry_msgs/msg/PointStamped
@@ -102,7 +102,7 @@ rosbag2_bagfile_information:
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 87
+      message_count: 88
     - topic_metadata:
         name: /uav0_reward_collected
         type: perpetua_msgs/msg/RewardCollected
@@ -150,7 +150,7 @@ rosbag2_bagfile_information:
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 400
+      message_count: 401
     - topic_metadata:
         name: /uav_1/setpoint
         type: geometry_msgs/msg/PointStamped
@@ -182,7 +182,7 @@ rosbag2_bagfile_information:
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 86
+      message_count: 87
     - topic_metadata:
         name: /uav1_reward_collected
         type: perpetua_msgs/msg/RewardCollected
@@ -225,6 +225,6 @@ rosbag2_bagfile_information:
         nanoseconds_since_epoch: 0
       duration:
         nanoseconds: 8000000000
-      message_count: 1485
+      message_count: 1490
   custom_data: ~
   ros_distro: jazzy

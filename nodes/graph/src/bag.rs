@@ -117,9 +117,48 @@ fn mcap_err(path: &Path) -> impl FnOnce(mcap::McapError) -> BagError + '_ {
     move |source| BagError::Mcap { path: path.to_owned(), source }
 }
 
+/// The clock that stamped a bag's messages, kept in its MCAP file (a
+/// metadata record named [`CLOCK_METADATA`]) so that `bag info` can say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BagClock {
+    /// The episode's simulated time (the in-process engine's bags).
+    Simulated,
+    /// The recorder's wall clock when each message arrived, as rosbag2
+    /// stamps a live recording.
+    Received,
+}
+
+/// The name of the MCAP metadata record that holds a bag's clock.
+pub const CLOCK_METADATA: &str = "perpetua";
+
+impl BagClock {
+    /// Its value in the metadata record.
+    pub fn name(self) -> &'static str {
+        match self {
+            BagClock::Simulated => "simulated",
+            BagClock::Received => "received",
+        }
+    }
+
+    /// The clock of a metadata value.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [BagClock::Simulated, BagClock::Received].into_iter().find(|c| c.name() == name)
+    }
+
+    /// What it is, for people.
+    pub fn describe(self) -> &'static str {
+        match self {
+            BagClock::Simulated => "simulated time",
+            BagClock::Received => "receive time, wall clock",
+        }
+    }
+}
+
 impl BagWriter {
-    /// Creates the bag directory `dir` (which must not exist) with `topics`.
-    pub fn create(dir: &Path, topics: Vec<TopicSpec>) -> Result<Self, BagError> {
+    /// Creates the bag directory `dir` (which must not exist) with `topics`,
+    /// saying which clock stamps its messages (`None`: unknown, as for a
+    /// bag recovered from one that did not say).
+    pub fn create(dir: &Path, topics: Vec<TopicSpec>, clock: Option<BagClock>) -> Result<Self, BagError> {
         if dir.exists() {
             return Err(BagError::NotABag(format!(
                 "{} exists already; a bag needs a new directory",
@@ -156,6 +195,13 @@ impl BagWriter {
                 ("topic_type_hash".to_owned(), String::new()),
             ]);
             channels.push(writer.add_channel(schema_id, &t.name, "cdr", &metadata).map_err(mcap_err(&path))?);
+        }
+        if let Some(clock) = clock {
+            let record = mcap::records::Metadata {
+                name: CLOCK_METADATA.to_owned(),
+                metadata: BTreeMap::from([("clock".to_owned(), clock.name().to_owned())]),
+            };
+            writer.write_metadata(&record).map_err(mcap_err(&path))?;
         }
         let n = topics.len();
         Ok(Self {
@@ -278,6 +324,21 @@ pub struct BagContents {
     pub messages: Vec<(usize, u64, Vec<u8>)>,
     /// Whether the file was complete (false: torn, read as far as it goes).
     pub complete: bool,
+    /// The clock that stamped the messages, if the bag says.
+    pub clock: Option<BagClock>,
+}
+
+/// The clock a bag's metadata record names, read from the top of the file
+/// (a torn file keeps it: it is written before any message).
+fn bag_clock(bytes: &[u8]) -> Option<BagClock> {
+    let reader =
+        mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).ok()?;
+    reader.map_while(Result::ok).find_map(|r| match r {
+        mcap::records::Record::Metadata(m) if m.name == CLOCK_METADATA => {
+            m.metadata.get("clock").and_then(|c| BagClock::from_name(c))
+        }
+        _ => None,
+    })
 }
 
 /// Reads every message of a bag; a torn file (a recorder killed before it
@@ -315,7 +376,7 @@ pub fn read(bag: &Path) -> Result<BagContents, BagError> {
         // A file without its summary is torn even if every record parsed.
         complete = bytes.ends_with(mcap::MAGIC);
     }
-    Ok(BagContents { topics, messages, complete })
+    Ok(BagContents { topics, messages, complete, clock: bag_clock(&bytes) })
 }
 
 /// Rewrites the readable part of a (torn) bag into a complete bag at `out`.
@@ -359,7 +420,7 @@ pub fn recover(bag: &Path, out: &Path) -> Result<BagSummary, BagError> {
             }
         })
         .collect();
-    let mut writer = BagWriter::create(out, topics)?;
+    let mut writer = BagWriter::create(out, topics, contents.clock)?;
     for (topic, time, payload) in &contents.messages {
         writer.write(*topic, *time, payload)?;
     }

@@ -15,7 +15,7 @@ use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_msgs::visualization_msgs::msg::MarkerArray;
 use perpetua_world::{ActionServerProtocol, ServerOutput};
 
-use crate::bag::{BagError, BagSummary, BagWriter, Qos, TopicSpec};
+use crate::bag::{BagClock, BagError, BagSummary, BagWriter, Qos, TopicSpec};
 use crate::messages::{
     bubbles, header, markers, point, pose_message, published_state_message, reward_message, reward_topic,
     state_topic, telemetry_message, time, uav_topic, EVENT_DEPTH,
@@ -69,7 +69,11 @@ const TELEMETRY: usize = 4;
 impl BagRecorder {
     /// A recorder writing the bag directory `dir`.
     pub fn create(dir: &Path, uavs: usize, algorithm: Algorithm) -> Result<Self, BagError> {
-        Ok(Self { writer: BagWriter::create(dir, graph_topics(uavs))?, algorithm, error: None })
+        Ok(Self {
+            writer: BagWriter::create(dir, graph_topics(uavs), Some(BagClock::Simulated))?,
+            algorithm,
+            error: None,
+        })
     }
 
     fn put<M: perpetua_msgs::RosMessage>(&mut self, topic: usize, t: f64, m: &M) {

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, Context as _};
-use perpetua_graph::bag::{self, BagSummary, BagWriter, TopicSpec};
+use perpetua_graph::bag::{self, BagClock, BagSummary, BagWriter, TopicSpec};
 use perpetua_graph::recorder::graph_topics;
 use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
 use perpetua_msgs::perpetua_msgs::msg::{Bubbles, LearningTelemetry, RewardCollected, UavState};
@@ -113,7 +113,7 @@ pub fn record(
         );
         readers.push(reader);
     }
-    let mut writer = BagWriter::create(dir, specs.clone())?;
+    let mut writer = BagWriter::create(dir, specs.clone(), Some(BagClock::Received))?;
     let mut warned = 0;
     while !stop.load(Ordering::SeqCst) {
         let mut idle = true;
