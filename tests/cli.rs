@@ -179,7 +179,7 @@ fn a_world_file_runs_the_large_world() {
 
 #[test]
 fn a_node_refuses_unknown_and_ill_typed_parameters_by_name() {
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 11] = [
         (
             &["node", "physics", "--ros-args", "-p", "real_time_factor:=fast"],
             "parameter 'real_time_factor' is of type double, not string",
@@ -193,6 +193,28 @@ fn a_node_refuses_unknown_and_ill_typed_parameters_by_name() {
             "parameter 'uav_id' is of type integer, not double",
         ),
         (&["node", "action_server", "--ros-args", "--bogus"], "unknown ROS argument '--bogus'"),
+        // Start refuses what a run-time set refuses.
+        (
+            &["node", "physics", "--ros-args", "-p", "real_time_factor:=-1.0"],
+            "parameter 'real_time_factor' is -1; allowed: a finite number, at least 0",
+        ),
+        (
+            &["node", "physics", "--ros-args", "-p", "duration_s:=-5.0"],
+            "parameter 'duration_s' is -5; allowed: a finite number, at least 0",
+        ),
+        (
+            &["node", "physics", "--ros-args", "-p", "starts:=[-2.0, 1.0, 9.0, -1.0, 1.0, 3.0]"],
+            "parameter 'starts': UAV 0 starts at [-2.0, 1.0, 9.0], which is not a way-point of the grid",
+        ),
+        (
+            &["node", "uav_controller", "--ros-args", "-p", "algorithm:=bogus"],
+            "parameter 'algorithm' is 'bogus'; allowed: one of q, q_htn, random, htn_only",
+        ),
+        (
+            &["node", "uav_controller", "--ros-args", "-p", "uav_id:=7"],
+            "parameter 'uav_id' is 7; it must be from 0 to 1",
+        ),
+        (&["node", "action_server", "--ros-args", "-p", "uavs:=0"], "allowed: an integer from 1 to 64"),
         (
             &["node", "teleporter"],
             "unknown node 'teleporter'; the nodes are physics, action_server, uav_controller",

@@ -19,7 +19,8 @@ use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use ros2_client::action::{ActionClient, ActionClientQosPolicies};
 use ros2_client::action_msgs::{CancelGoalResponseEnum, GoalStatusEnum};
 use ros2_client::rcl_interfaces::{
-    GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+    DescribeParametersRequest, DescribeParametersResponse, GetParametersRequest, GetParametersResponse,
+    SetParametersRequest, SetParametersResponse,
 };
 use ros2_client::service::Client;
 use ros2_client::{Message, Node, Parameter, ParameterValue, ServiceMapping, ServiceTypeName};
@@ -262,7 +263,44 @@ fn parameters_are_read_and_set_remotely_and_ill_typed_ones_refused() {
     );
     let (ok, _) = set_one("warp_speed", ParameterValue::Double(9.0));
     assert!(!ok);
+    // A run-time set is checked as the start value is, and a parameter read
+    // only at start is refused; each with a reason naming it.
+    for (name, v, says) in [
+        ("real_time_factor", ParameterValue::Double(-1.0), "allowed: a finite number, at least 0"),
+        ("real_time_factor", ParameterValue::Double(f64::NAN), "allowed: a finite number, at least 0"),
+        ("real_time_factor", ParameterValue::Double(f64::INFINITY), "allowed: a finite number, at least 0"),
+        ("duration_s", ParameterValue::Double(5.0), "parameter 'duration_s' is read-only"),
+        ("clock_source", ParameterValue::String("external".into()), "parameter 'clock_source' is read-only"),
+    ] {
+        let (ok, reason) = set_one(name, v.clone());
+        assert!(!ok && reason.contains(name) && reason.contains(says), "{name} = {v:?}: {reason}");
+    }
     assert_eq!(value(&get), ParameterValue::Double(2.0));
+
+    // Descriptors, as `ros2 param describe` shows them.
+    let describe: Client<DescribeParametersRequest, DescribeParametersResponse> = client(
+        &mut node,
+        "/sim/describe_parameters",
+        &ServiceTypeName::new("rcl_interfaces", "DescribeParameters"),
+    );
+    let names = ["real_time_factor", "duration_s", "clock_source"];
+    let r: DescribeParametersResponse = call_retrying(
+        &describe,
+        DescribeParametersRequest { names: names.iter().map(|n| (*n).into()).collect() },
+    );
+    let [rtf, duration, clock] = [0, 1, 2].map(|i| &r.values[i]);
+    assert_eq!((rtf.name.as_str(), rtf.read_only), ("real_time_factor", false), "{rtf:?}");
+    assert!(rtf.description.contains("simulated seconds per wall second"), "{rtf:?}");
+    assert_eq!(rtf.floating_point_range.len(), 1, "{rtf:?}");
+    assert_eq!(rtf.floating_point_range[0].from_value, 0.0);
+    assert!(
+        duration.read_only && duration.additional_constraints.contains("read at start only"),
+        "{duration:?}"
+    );
+    assert!(
+        clock.read_only && clock.additional_constraints.contains("one of internal, external"),
+        "{clock:?}"
+    );
 }
 
 #[test]

@@ -33,24 +33,26 @@ use crate::graph::{
     header, latched_qos, point, point3, reward_topic, seconds, state_message, state_topic, stream_qos, time,
     uav_topic, EVENT_DEPTH,
 };
-use crate::runtime::{self, ParamSpec, RosNode};
-use crate::{config_params, load_config, service_mapping};
+use crate::runtime::{self, Allowed, ParamSpec, RosNode};
+use crate::{config_params, load_config, service_mapping, MAX_UAVS, SERVICE_MAPPINGS};
 
 /// The parameters of the action server.
 pub fn params() -> Vec<ParamSpec> {
     let mut p = config_params();
     p.extend([
-        ParamSpec::new("uavs", P::Integer(2), "number of UAVs"),
+        ParamSpec::new("uavs", P::Integer(2), "number of UAVs").allowed(Allowed::Integers(1, MAX_UAVS)),
         ParamSpec::new(
             "service_mapping",
             P::String("enhanced".into()),
             "enhanced (Fast DDS, Jazzy's default) or cyclone",
-        ),
+        )
+        .allowed(Allowed::Words(SERVICE_MAPPINGS)),
         ParamSpec::new(
             "state_period_s",
             P::Double(perpetua_graph::messages::STATE_PERIOD_S),
             "publish each UAV's state at least this often, simulated s",
-        ),
+        )
+        .allowed(Allowed::Above(0.0)),
         ParamSpec::new(
             "lockstep",
             P::Boolean(false),

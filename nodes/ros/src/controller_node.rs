@@ -25,22 +25,25 @@ use ros2_client::ParameterValue as P;
 use crate::graph::{
     latched_qos, point3, seconds, state_of_message, state_topic, stream_qos, uav_topic, EVENT_DEPTH,
 };
-use crate::runtime::{self, ParamSpec, RosNode};
-use crate::{config_params, load_config, service_mapping};
+use crate::runtime::{self, Allowed, ParamSpec, RosNode};
+use crate::{config_params, load_config, service_mapping, MAX_UAVS, SERVICE_MAPPINGS};
 
 /// The parameters of a controller.
 pub fn params() -> Vec<ParamSpec> {
     let mut p = config_params();
     p.extend([
-        ParamSpec::new("uav_id", P::Integer(0), "the UAV this controller flies"),
-        ParamSpec::new("uavs", P::Integer(2), "number of UAVs"),
-        ParamSpec::new("algorithm", P::String("q_htn".into()), "q, q_htn, random or htn_only"),
+        ParamSpec::new("uav_id", P::Integer(0), "the UAV this controller flies (below uavs)")
+            .allowed(Allowed::Integers(0, MAX_UAVS - 1)),
+        ParamSpec::new("uavs", P::Integer(2), "number of UAVs").allowed(Allowed::Integers(1, MAX_UAVS)),
+        ParamSpec::new("algorithm", P::String("q_htn".into()), "q, q_htn, random or htn_only")
+            .allowed(Allowed::Words(&["q", "q_htn", "random", "htn_only"])),
         ParamSpec::new("seed", P::Integer(1), "seeds this agent's random stream"),
         ParamSpec::new(
             "service_mapping",
             P::String("enhanced".into()),
             "enhanced (Fast DDS, Jazzy's default) or cyclone",
-        ),
+        )
+        .allowed(Allowed::Words(SERVICE_MAPPINGS)),
         ParamSpec::new(
             "lockstep",
             P::Boolean(false),

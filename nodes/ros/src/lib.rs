@@ -60,6 +60,12 @@ pub fn load_config(ros: &RosNode) -> anyhow::Result<Config> {
     Config::load(path.as_deref(), &ros.strings("set")).map_err(|e| anyhow!("invalid configuration: {e}"))
 }
 
+/// The words of the `service_mapping` parameter.
+pub const SERVICE_MAPPINGS: &[&str] = &["enhanced", "cyclone"];
+
+/// The most UAVs a node's `uavs` parameter takes.
+pub const MAX_UAVS: i64 = 64;
+
 /// The service mapping a parameter names.
 pub fn service_mapping(name: &str) -> anyhow::Result<ServiceMapping> {
     match name {

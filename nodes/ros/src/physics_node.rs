@@ -17,7 +17,7 @@ use ros2_client::log::LogLevel;
 use ros2_client::ParameterValue as P;
 
 use crate::graph::{latched_qos, point3, seconds, stream_qos, time, uav_topic};
-use crate::runtime::{self, ParamSpec, RosNode};
+use crate::runtime::{self, Allowed, ParamSpec, RosNode};
 use crate::{config_params, load_config};
 
 /// The depth of the pose topics (the action server's readers keep as many).
@@ -51,17 +51,21 @@ pub fn params() -> Vec<ParamSpec> {
             "real_time_factor",
             P::Double(1.0),
             "simulated seconds per wall second; 0: as fast as possible",
-        ),
+        )
+        .allowed(Allowed::AtLeast(0.0))
+        .writable(),
         ParamSpec::new(
             "duration_s",
             P::Double(0.0),
             "stop after this much simulated time; 0: run until stopped",
-        ),
+        )
+        .allowed(Allowed::AtLeast(0.0)),
         ParamSpec::new(
             "clock_source",
             P::String("internal".into()),
             "internal: publish /clock; external: follow /clock",
-        ),
+        )
+        .allowed(Allowed::Words(&["internal", "external"])),
         ParamSpec::new(
             "lockstep",
             P::Boolean(false),
@@ -83,6 +87,16 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         );
     }
     let starts: Vec<Point3<f64>> = flat.chunks(3).map(|c| Point3::new(c[0], c[1], c[2])).collect();
+    let grid = &config.world.grid;
+    if let Some((i, p)) = starts.iter().enumerate().find(|(_, p)| grid.cell_at(p).is_none()) {
+        let ways: Vec<String> =
+            grid.cells().map(|c| format!("{:?}", <[f64; 3]>::from(grid.position(c)))).collect();
+        bail!(
+            "parameter 'starts': UAV {i} starts at {:?}, which is not a way-point of the grid; way-points: {}",
+            <[f64; 3]>::from(*p),
+            ways.join(", ")
+        );
+    }
     let n = starts.len();
     let mut seeds: Vec<u64> = ros.i64s("noise_seeds").into_iter().map(|s| s as u64).collect();
     if seeds.is_empty() {

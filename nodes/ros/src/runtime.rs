@@ -21,6 +21,21 @@ use ros2_client::{Context, Name, Node, NodeName, NodeOptions, ParameterValue};
 
 use crate::ros_args::{self, RosArgs};
 
+/// The values a parameter takes beyond its type.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Allowed {
+    /// Any value of its type.
+    Any,
+    /// A finite number, at least this.
+    AtLeast(f64),
+    /// A finite number, more than this.
+    Above(f64),
+    /// An integer from the first to the second, both included.
+    Integers(i64, i64),
+    /// One of these words.
+    Words(&'static [&'static str]),
+}
+
 /// A parameter a node declares.
 #[derive(Debug, Clone)]
 pub struct ParamSpec {
@@ -30,12 +45,97 @@ pub struct ParamSpec {
     pub default: ParameterValue,
     /// What it is for.
     pub description: &'static str,
+    /// What values it takes.
+    pub allowed: Allowed,
+    /// Whether a set at run time takes effect (otherwise it is read only
+    /// at start, and refused at run time).
+    pub writable: bool,
 }
 
 impl ParamSpec {
-    /// A parameter.
+    /// A parameter read at start, any value of its type.
     pub fn new(name: &'static str, default: ParameterValue, description: &'static str) -> Self {
-        Self { name, default, description }
+        Self { name, default, description, allowed: Allowed::Any, writable: false }
+    }
+
+    /// The values it takes.
+    pub fn allowed(mut self, allowed: Allowed) -> Self {
+        self.allowed = allowed;
+        self
+    }
+
+    /// A set at run time takes effect.
+    pub fn writable(mut self) -> Self {
+        self.writable = true;
+        self
+    }
+
+    /// What is allowed, in words.
+    fn allowed_words(&self) -> String {
+        match self.allowed {
+            Allowed::Any => String::new(),
+            Allowed::AtLeast(lo) => format!("a finite number, at least {lo}"),
+            Allowed::Above(lo) => format!("a finite number, more than {lo}"),
+            Allowed::Integers(lo, hi) => format!("an integer from {lo} to {hi}"),
+            Allowed::Words(words) => format!("one of {}", words.join(", ")),
+        }
+    }
+
+    /// Checks a value of its type against what it allows: the same check
+    /// at start and at run time.
+    pub fn check(&self, value: &ParameterValue) -> Result<(), String> {
+        let ok = match (self.allowed, value) {
+            (Allowed::Any, _) => true,
+            (Allowed::AtLeast(lo), ParameterValue::Double(v)) => v.is_finite() && *v >= lo,
+            (Allowed::Above(lo), ParameterValue::Double(v)) => v.is_finite() && *v > lo,
+            (Allowed::Integers(lo, hi), ParameterValue::Integer(v)) => (lo..=hi).contains(v),
+            (Allowed::Words(words), ParameterValue::String(v)) => words.contains(&v.as_str()),
+            _ => false,
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("parameter '{}' is {}; allowed: {}", self.name, show(value), self.allowed_words()))
+        }
+    }
+
+    /// Its ROS 2 descriptor (what `ros2 param describe` shows).
+    pub fn descriptor(&self) -> ros2_client::parameters::ParameterDescriptor {
+        use ros2_client::parameters::{NumericRange, ParameterDescriptor};
+        let range = match self.allowed {
+            Allowed::AtLeast(lo) | Allowed::Above(lo) => {
+                NumericRange::FloatingPointRange { from_value: lo, to_value: f64::MAX, step: 0.0 }
+            }
+            Allowed::Integers(lo, hi) => NumericRange::IntegerRange { from_value: lo, to_value: hi, step: 1 },
+            Allowed::Any | Allowed::Words(_) => NumericRange::NotSpecified,
+        };
+        let mut constraints = self.allowed_words();
+        if !self.writable {
+            constraints = [constraints, "read at start only".to_owned()]
+                .into_iter()
+                .filter(|c| !c.is_empty())
+                .collect::<Vec<_>>()
+                .join("; ");
+        }
+        ParameterDescriptor {
+            name: self.name.to_owned(),
+            param_type: self.default.to_parameter_type(),
+            description: self.description.to_owned(),
+            additional_constraints: constraints,
+            read_only: !self.writable,
+            dynamic_typing: false,
+            range,
+        }
+    }
+}
+
+/// A value as a user wrote it.
+fn show(value: &ParameterValue) -> String {
+    match value {
+        ParameterValue::String(s) => format!("'{s}'"),
+        ParameterValue::Double(v) => format!("{v}"),
+        ParameterValue::Integer(v) => format!("{v}"),
+        other => format!("{other:?}"),
     }
 }
 
@@ -314,6 +414,9 @@ impl RosNode {
             })?;
             values.insert(k, v);
         }
+        for spec in params {
+            spec.check(&values[spec.name]).map_err(|e| anyhow!(e))?;
+        }
         let declared = Arc::new(values);
         let mut options = NodeOptions::new().enable_rosout(true);
         for (k, v) in declared.iter() {
@@ -325,22 +428,38 @@ impl RosNode {
             let _ = set_tx.send((name.to_owned(), value.clone()));
             Ok(())
         }));
-        let types = declared.clone();
+        // A set at run time is checked as the start value was; one read
+        // only at start is refused (the declarations themselves pass, as
+        // checked above, before `started`).
+        let specs: Vec<ParamSpec> = params.to_vec();
+        let started = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let running = started.clone();
         options =
             options.parameter_validator(Box::new(move |name: &str, value: &ParameterValue| {
-                match types.get(name) {
-                    None => Err(format!("parameter '{name}' is not declared")),
-                    Some(d) if coerce(d, value).is_none() => Err(format!(
+                let Some(spec) = specs.iter().find(|p| p.name == name) else {
+                    return Err(format!("parameter '{name}' is not declared"));
+                };
+                let Some(value) = coerce(&spec.default, value) else {
+                    return Err(format!(
                         "parameter '{name}' is of type {}, not {}",
-                        type_name(d),
+                        type_name(&spec.default),
                         type_name(value)
-                    )),
-                    Some(_) => Ok(()),
+                    ));
+                };
+                if running.load(std::sync::atomic::Ordering::SeqCst) && !spec.writable {
+                    return Err(format!(
+                        "parameter '{name}' is read-only: the node reads it at start (restart it with -p {name}:=...)"
+                    ));
                 }
+                spec.check(&value)
             }));
         let node_name =
             NodeName::new(names.namespace(), &name).map_err(|e| anyhow!("bad node name '{name}': {e:?}"))?;
         let mut node = context()?.new_node(node_name, options).context("creating the node")?;
+        for spec in params {
+            node.set_parameter_descriptor(spec.descriptor());
+        }
+        started.store(true, std::sync::atomic::Ordering::SeqCst);
         let spinner = node.spinner().context("starting the spinner")?;
         let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel();
         let spinner = std::thread::Builder::new()

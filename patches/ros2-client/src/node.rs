@@ -810,6 +810,13 @@ impl Node {
     self.publish_parameter_changes(changes);
   }
 
+  /// Gives the descriptor (description, read-only, range) that the
+  /// `describe_parameters` service answers for `descriptor.name`; without
+  /// one it is derived from the value (perpetua patch).
+  pub fn set_parameter_descriptor(&self, descriptor: crate::parameters::ParameterDescriptor) {
+    self.parameters.set_descriptor(descriptor);
+  }
+
   /// Does the parameter exist?
   pub fn has_parameter(&self, name: &str) -> bool {
     self.parameters.has(name)

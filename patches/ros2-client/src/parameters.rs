@@ -198,6 +198,7 @@ impl From<SetParametersResult> for raw::SetParametersResult {
 }
 
 /// Documentation and constraints for a [`Parameter`]
+#[derive(Clone, Debug)]
 pub struct ParameterDescriptor {
   pub name: String,
   pub param_type: ParameterType, // ParameterType.msg defines enum
@@ -237,6 +238,7 @@ impl ParameterDescriptor {
 }
 
 /// Optional Limits for a numeric [`Parameter`]
+#[derive(Clone, Debug)]
 pub enum NumericRange {
   NotSpecified,
   IntegerRange {
@@ -351,6 +353,9 @@ pub(crate) struct ParameterStore {
   validator: Option<Mutex<Box<ParameterFunc>>>,
   set_action: Option<Mutex<Box<ParameterFunc>>>,
   use_sim_time: AtomicBool,
+  // Descriptors the application gave (perpetua patch); the others are
+  // derived from the value.
+  descriptors: Mutex<BTreeMap<String, ParameterDescriptor>>,
 }
 
 impl ParameterStore {
@@ -384,6 +389,7 @@ impl ParameterStore {
       validator: validator.map(Mutex::new),
       set_action: set_action.map(Mutex::new),
       use_sim_time: AtomicBool::new(false),
+      descriptors: Mutex::new(BTreeMap::new()),
     };
     for (name, value) in &initial {
       store.check_value(name, value)?;
@@ -426,13 +432,20 @@ impl ParameterStore {
 
   pub fn describe(&self, names: &[String]) -> Vec<ParameterDescriptor> {
     let values = self.values.lock().unwrap();
+    let descriptors = self.descriptors.lock().unwrap();
     names
       .iter()
-      .map(|name| match values.get(name) {
-        Some(value) => ParameterDescriptor::from_value(name, value),
-        None => ParameterDescriptor::unknown(name),
+      .map(|name| match (values.get(name), descriptors.get(name)) {
+        (Some(_), Some(d)) => d.clone(),
+        (Some(value), None) => ParameterDescriptor::from_value(name, value),
+        (None, _) => ParameterDescriptor::unknown(name),
       })
       .collect()
+  }
+
+  /// Gives the descriptor `describe` returns for `descriptor.name`.
+  pub fn set_descriptor(&self, descriptor: ParameterDescriptor) {
+    self.descriptors.lock().unwrap().insert(descriptor.name.clone(), descriptor);
   }
 
   pub fn has(&self, name: &str) -> bool {
