@@ -254,12 +254,11 @@ pub(crate) fn write_all(dir: &Path, config: &Config, episodes: &[EpisodeResult])
         }
     }
     if !q.is_empty() && !q_htn.is_empty() {
-        let colors = [RGBColor(214, 39, 40), RGBColor(31, 119, 180)];
         let reward: Vec<(String, RGBColor, Vec<f64>)> = [(Algorithm::Q, &q), (Algorithm::QHtn, &q_htn)]
             .iter()
-            .zip(colors)
-            .map(|((a, runs), c)| {
-                (thesis_name(*a).to_owned(), c, runs.iter().map(|e| e.cumulative_reward_sum()).collect())
+            .map(|(a, runs)| {
+                let values = runs.iter().map(|e| e.cumulative_reward_sum()).collect();
+                (thesis_name(*a).to_owned(), algorithm_color(*a), values)
             })
             .collect();
         per_simulation(
@@ -273,9 +272,9 @@ pub(crate) fn write_all(dir: &Path, config: &Config, episodes: &[EpisodeResult])
         )?;
         let states: Vec<(String, RGBColor, Vec<f64>)> = [(Algorithm::Q, &q), (Algorithm::QHtn, &q_htn)]
             .iter()
-            .zip(colors)
-            .map(|((a, runs), c)| {
-                (thesis_name(*a).to_owned(), c, runs.iter().map(|e| e.states_visited_mean()).collect())
+            .map(|(a, runs)| {
+                let values = runs.iter().map(|e| e.states_visited_mean()).collect();
+                (thesis_name(*a).to_owned(), algorithm_color(*a), values)
             })
             .collect();
         per_simulation(
@@ -399,14 +398,7 @@ fn sweep_lines(
             .label(label.as_str())
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()
-        .map_err(err)
+    legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 /// A heat map of `value(point)` over two swept keys; cells where `mark`
@@ -482,6 +474,31 @@ fn sweep_heat_map(
 
 fn claim_value(p: &PointSummary, claim: usize, f: impl Fn(&PointClaim) -> f64) -> f64 {
     p.claims.get(claim).map_or(f64::NAN, f)
+}
+
+/// One heat map per claim, side by side, of `value` over two swept keys.
+fn claim_heat_maps(
+    path: &Path,
+    plan: &SweepPlan,
+    points: &[PointSummary],
+    title: &dyn Fn(usize) -> &'static str,
+    value: &dyn Fn(&PointClaim) -> f64,
+    show: &dyn Fn(f64) -> String,
+) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, (1500, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    for (c, area) in root.split_evenly((1, 3)).iter().enumerate() {
+        sweep_heat_map(
+            area,
+            &format!("{}: {}", CLAIM_NAMES[c], title(c)),
+            plan,
+            points,
+            &|p| claim_value(p, c, value),
+            &|p| p.claims.get(c).is_some_and(|c| c.claim.holds),
+            show,
+        )?;
+    }
+    root.present().map_err(err)
 }
 
 /// The sweep's figures for one or two swept keys (none for more): the
@@ -582,38 +599,16 @@ pub(crate) fn sweep(dir: &Path, plan: &SweepPlan, points: &[PointSummary]) -> an
         }
         2 => {
             if has_claims {
-                let path = dir.join("claims.png");
-                let root = BitMapBackend::new(&path, (1500, 520)).into_drawing_area();
-                root.fill(&WHITE).map_err(err)?;
-                for (c, area) in root.split_evenly((1, 3)).iter().enumerate() {
-                    sweep_heat_map(
-                        area,
-                        &format!("{}: log10 p (framed: holds)", CLAIM_NAMES[c]),
-                        plan,
-                        points,
-                        &|p| claim_value(p, c, log_p),
-                        &|p| p.claims.get(c).is_some_and(|c| c.claim.holds),
-                        &|v| format!("{v:.1}"),
-                    )?;
-                }
-                root.present().map_err(err)?;
+                let p_title = |_: usize| "log10 p (framed: holds)";
+                claim_heat_maps(&dir.join("claims.png"), plan, points, &p_title, &log_p, &|v| {
+                    format!("{v:.1}")
+                })?;
                 written.push("claims.png".to_owned());
-                let path = dir.join("effects.png");
-                let root = BitMapBackend::new(&path, (1500, 520)).into_drawing_area();
-                root.fill(&WHITE).map_err(err)?;
-                for (c, area) in root.split_evenly((1, 3)).iter().enumerate() {
-                    let what = if c == 2 { "sd ratio q_htn / q" } else { "Cohen's d" };
-                    sweep_heat_map(
-                        area,
-                        &format!("{}: {what}", CLAIM_NAMES[c]),
-                        plan,
-                        points,
-                        &|p| claim_value(p, c, |c| c.effect),
-                        &|p| p.claims.get(c).is_some_and(|c| c.claim.holds),
-                        &|v| format!("{v:.2}"),
-                    )?;
-                }
-                root.present().map_err(err)?;
+                let effect_title = |c: usize| if c == 2 { "sd ratio q_htn / q" } else { "Cohen's d" };
+                let effect = |c: &PointClaim| c.effect;
+                claim_heat_maps(&dir.join("effects.png"), plan, points, &effect_title, &effect, &|v| {
+                    format!("{v:.2}")
+                })?;
                 written.push("effects.png".to_owned());
             }
             // Means over the first key, a panel per value of the second.

@@ -6,6 +6,7 @@ use std::fs;
 use std::path::Path;
 
 use perpetua_agent::Algorithm;
+use perpetua_engine::episode::numbered;
 use perpetua_engine::experiment::{AlgorithmSummary, Comparison, ExperimentSummary, THESIS_FIGURES};
 use perpetua_engine::limit::{Limit, LimitError};
 use perpetua_engine::stats::Summary;
@@ -212,18 +213,14 @@ fn episodes_csv(episodes: &[EpisodeResult]) -> String {
         }
     }
     s.push('\n');
-    let mut index = std::collections::HashMap::<Algorithm, usize>::new();
-    for e in episodes {
-        let i = index.entry(e.spec.algorithm).or_default();
-        let starts: Vec<String> =
-            e.spec.starts.iter().map(|c| format!("({} {} {})", c.ix, c.iy, c.iz)).collect();
+    for (i, e) in numbered(episodes) {
         let last = e.last();
         let _ = write!(
             s,
             "{},{},{},{},{},{},{},{},{}",
             e.spec.algorithm,
             i,
-            starts.join(" "),
+            e.spec.starts_text(),
             e.cumulative_reward_sum(),
             e.pops_sum(),
             e.states_visited_mean(),
@@ -246,7 +243,6 @@ fn episodes_csv(episodes: &[EpisodeResult]) -> String {
             );
         }
         s.push('\n');
-        *i += 1;
     }
     s
 }
@@ -254,9 +250,7 @@ fn episodes_csv(episodes: &[EpisodeResult]) -> String {
 fn timeseries_csv(episodes: &[EpisodeResult]) -> String {
     let mut s =
         String::from("algorithm,episode,t,uav,cumulative_reward,pops,states_visited,eps,collisions\n");
-    let mut index = std::collections::HashMap::<Algorithm, usize>::new();
-    for e in episodes {
-        let i = index.entry(e.spec.algorithm).or_default();
+    for (i, e) in numbered(episodes) {
         for sample in &e.samples {
             for (u, m) in sample.uavs.iter().enumerate() {
                 let _ = writeln!(
@@ -274,7 +268,6 @@ fn timeseries_csv(episodes: &[EpisodeResult]) -> String {
                 );
             }
         }
-        *i += 1;
     }
     s
 }

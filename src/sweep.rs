@@ -149,29 +149,36 @@ fn load(plan: &SweepPlan, sets: &[String]) -> Result<Config, perpetua_engine::Co
     Config::load(plan.world_file.as_deref().map(Path::new), sets)
 }
 
+/// `dir`'s plan, `None` when it has none.
+fn read_plan(dir: &Path) -> anyhow::Result<Option<SweepPlan>> {
+    let path = dir.join(PLAN_FILE);
+    match fs::read_to_string(&path) {
+        Ok(text) => Ok(Some(
+            serde_json::from_str(&text).with_context(|| format!("{} is not a sweep plan", path.display()))?,
+        )),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
+
 /// Reads `dir`'s plan, or writes `plan` there when it has none; refuses a
 /// directory that holds another sweep.
 fn claim_dir(dir: &Path, plan: &SweepPlan) -> anyhow::Result<()> {
     fs::create_dir_all(dir.join(UNITS_DIR)).with_context(|| format!("creating {}", dir.display()))?;
-    let path = dir.join(PLAN_FILE);
-    match fs::read_to_string(&path) {
-        Ok(text) => {
-            let theirs: SweepPlan = serde_json::from_str(&text)
-                .with_context(|| format!("{} is not a sweep plan", path.display()))?;
-            if &theirs != plan {
-                bail!(
-                    "{} holds another sweep (its {PLAN_FILE} differs from this one's); give another --out, or \
-                     remove the directory to start again",
-                    dir.display()
-                );
-            }
-            Ok(())
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            write_atomically(&path, &(serde_json::to_string_pretty(plan)? + "\n"))
-        }
-        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    match read_plan(dir)? {
+        Some(theirs) if &theirs != plan => bail!(
+            "{} holds another sweep (its {PLAN_FILE} differs from this one's); give another --out, or \
+             remove the directory to start again",
+            dir.display()
+        ),
+        Some(_) => Ok(()),
+        None => write_atomically(&dir.join(PLAN_FILE), &(serde_json::to_string_pretty(plan)? + "\n")),
     }
+}
+
+/// The units whose file is not in `dir` yet.
+fn missing_units<'a>(dir: &Path, units: &'a [(SweepUnit, Config)]) -> Vec<&'a SweepUnit> {
+    units.iter().map(|(u, _)| u).filter(|u| !dir.join(UNITS_DIR).join(u.file_name()).exists()).collect()
 }
 
 fn write_atomically(path: &Path, text: &str) -> anyhow::Result<()> {
@@ -299,8 +306,7 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<()> {
 /// how many are missing.
 fn finish(dir: &Path, plan: &SweepPlan, units: &[(SweepUnit, Config)]) -> anyhow::Result<()> {
     let units_dir = dir.join(UNITS_DIR);
-    let missing: Vec<&SweepUnit> =
-        units.iter().map(|(u, _)| u).filter(|u| !units_dir.join(u.file_name()).exists()).collect();
+    let missing = missing_units(dir, units);
     if !missing.is_empty() {
         println!(
             "{} of {} units are in {}; the results are written once all are (run the other shards, then \
@@ -397,16 +403,14 @@ fn shares_table(plan: &SweepPlan, points: &[perpetua_engine::sweep::PointSummary
 }
 
 fn merge(args: &MergeArgs) -> anyhow::Result<()> {
-    let read_plan = |dir: &Path| -> anyhow::Result<SweepPlan> {
-        let path = dir.join(PLAN_FILE);
-        let text = fs::read_to_string(&path).with_context(|| {
-            format!("reading {} (is {} a sweep's output?)", path.display(), dir.display())
-        })?;
-        serde_json::from_str(&text).with_context(|| format!("{} is not a sweep plan", path.display()))
+    let shard_plan = |dir: &Path| -> anyhow::Result<SweepPlan> {
+        read_plan(dir)?.with_context(|| {
+            format!("reading {} (is {} a sweep's output?)", dir.join(PLAN_FILE).display(), dir.display())
+        })
     };
-    let plan = read_plan(&args.dirs[0])?;
+    let plan = shard_plan(&args.dirs[0])?;
     for dir in &args.dirs[1..] {
-        if read_plan(dir)? != plan {
+        if shard_plan(dir)? != plan {
             bail!("{} and {} hold different sweeps", args.dirs[0].display(), dir.display());
         }
     }
@@ -425,19 +429,14 @@ fn merge(args: &MergeArgs) -> anyhow::Result<()> {
             args.dirs.iter().map(|d| d.join(UNITS_DIR).join(unit.file_name())).find(|p| p.exists())
         {
             read_unit(&source, &plan, unit, episodes)?;
-            fs::copy(&source, target.with_extension("tmp"))
-                .with_context(|| format!("copying {}", source.display()))?;
-            fs::rename(target.with_extension("tmp"), &target)?;
+            let text =
+                fs::read_to_string(&source).with_context(|| format!("reading {}", source.display()))?;
+            write_atomically(&target, &text)?;
             copied += 1;
         }
     }
     println!("merged {} directories into {} ({copied} units copied)", args.dirs.len(), out.display());
-    let missing: Vec<String> = units
-        .iter()
-        .map(|(u, _)| u)
-        .filter(|u| !out.join(UNITS_DIR).join(u.file_name()).exists())
-        .map(SweepUnit::file_name)
-        .collect();
+    let missing: Vec<String> = missing_units(&out, &units).into_iter().map(SweepUnit::file_name).collect();
     if !missing.is_empty() {
         bail!(
             "{} of {} units are missing (e.g. {}); run the shards that hold them, then merge again",

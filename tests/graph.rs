@@ -279,7 +279,14 @@ fn a_killed_recorder_leaves_a_readable_bag_that_recover_completes() {
     let mut recorder = start(domain, &["record", "--out", bag_dir.to_str().unwrap(), "--uavs", "1"]);
     let _physics =
         node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]", "-p", "real_time_factor:=1.0"]);
-    std::thread::sleep(Duration::from_secs(4));
+    // Killed once its flushed chunks hold 3 s of /clock.
+    until("3 s of /clock in the live recording", 60, || {
+        let live = perpetua_graph::bag::read(&bag_dir).ok()?;
+        let clock = live.topics.iter().position(|t| t.name == "/clock")?;
+        let stamps = live.messages.iter().filter(|m| m.0 == clock).map(|m| m.1);
+        let (first, last) = stamps.fold((u64::MAX, 0), |(a, b), t| (a.min(t), b.max(t)));
+        (last > first && last - first >= 3_000_000_000).then_some(())
+    });
     let killed_at =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
     unsafe { libc::kill(recorder.0.id() as i32, libc::SIGKILL) };
@@ -311,7 +318,9 @@ fn a_killed_recorder_leaves_a_readable_bag_that_recover_completes() {
     // SIGTERM (and SIGINT, which the launch sends) finish the bag properly.
     let term_dir = dir.path().join("terminated");
     let mut recorder = start(domain, &["record", "--out", term_dir.to_str().unwrap(), "--uavs", "1"]);
-    std::thread::sleep(Duration::from_secs(2));
+    until("a flushed message in the second recording", 60, || {
+        perpetua_graph::bag::read(&term_dir).ok().filter(|c| !c.messages.is_empty()).map(|_| ())
+    });
     unsafe { libc::kill(recorder.0.id() as i32, libc::SIGTERM) };
     assert!(recorder.0.wait().unwrap().success());
     let finished = perpetua_graph::bag::read(&term_dir).unwrap();

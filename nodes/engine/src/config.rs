@@ -340,19 +340,9 @@ impl Config {
         }
         let g = &self.world.grid;
         if g.cell_at(&(*p).into()).is_none() {
-            let axis = |a: usize| {
-                let vals: Vec<String> =
-                    (0..g.size[a]).map(|i| format!("{}", g.origin[a] + g.spacing * f64::from(i))).collect();
-                vals.join(", ")
-            };
             return Err(ConfigError::new(
                 key,
-                format!(
-                    "{p:?} is not a way-point of the grid; x must be one of {{{}}}, y of {{{}}}, z of {{{}}}",
-                    axis(0),
-                    axis(1),
-                    axis(2)
-                ),
+                format!("{p:?} is not a way-point of the grid; {}", g.coordinates_text()),
             ));
         }
         Ok(())

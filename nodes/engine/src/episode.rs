@@ -28,6 +28,26 @@ pub struct EpisodeSpec {
     pub starts: Vec<Cell>,
 }
 
+impl EpisodeSpec {
+    /// The start way-points as the CSV files write them: `(ix iy iz)` each.
+    pub fn starts_text(&self) -> String {
+        self.starts.iter().map(|c| format!("({} {} {})", c.ix, c.iy, c.iz)).collect::<Vec<_>>().join(" ")
+    }
+}
+
+/// Each episode with its number among its algorithm's episodes (0, 1, ...
+/// per algorithm, in the order given), as the CSV files number them.
+pub fn numbered<'a>(
+    episodes: impl IntoIterator<Item = &'a EpisodeResult>,
+) -> impl Iterator<Item = (usize, &'a EpisodeResult)> {
+    let mut next = std::collections::HashMap::<Algorithm, usize>::new();
+    episodes.into_iter().map(move |e| {
+        let i = next.entry(e.spec.algorithm).or_default();
+        *i += 1;
+        (*i - 1, e)
+    })
+}
+
 /// What the graph publishes, as the engine's bus carries it: for recorders
 /// (bags) and tests. The contents of an output are read from the protocol
 /// that made it, as the node programs read them.

@@ -198,7 +198,7 @@ fn summarize_algorithm(a: Algorithm, runs: &[&EpisodeResult]) -> AlgorithmSummar
         states_visited: (0..uavs).map(|u| values(&|r| r.last().uavs[u].states_visited as f64)).collect(),
         states_visited_mean: values(&|r| r.states_visited_mean()),
         collisions: values(&|r| r.last().collisions as f64),
-        final_pop_rate: values(&|r| r.pop_rate_in_last(crate::sweep::FINAL_WINDOW_S)),
+        final_pop_rate: values(&|r| r.pop_rate_in_last(crate::metrics::FINAL_WINDOW_S)),
         off_target_pop_share: off as f64 / pops.max(1) as f64,
         failed_moves: runs.iter().map(|r| r.failed_moves).sum(),
         source_shares: SourceShares {

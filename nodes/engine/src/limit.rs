@@ -172,7 +172,8 @@ struct Hop {
 }
 
 /// A move of the model from a state: the next state, the pops it makes
-/// and the time it costs, in units of the shortest move.
+/// and the time it costs, in the model's units ([`UNITS_PER_HOP`] to the
+/// shortest move).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 struct Edge {
     to: usize,
@@ -184,8 +185,11 @@ struct Edge {
 struct HopModel {
     /// Edges by state.
     edges: Vec<Vec<Edge>>,
-    /// The state of each way-point with every bubble available.
-    starts: Vec<(Cell, usize)>,
+    /// The state of each way-point (by grid cell index) with every bubble
+    /// available.
+    starts: Vec<usize>,
+    /// Bubbles some move can pop (a bit set).
+    in_reach: u32,
 }
 
 fn segment_distance(a: &Point3<f64>, c: &Point3<f64>, b: &Point3<f64>) -> f64 {
@@ -233,29 +237,30 @@ impl HopModel {
             })
             .collect();
         // A state: way-point index * base^n + the relapse clocks in base
-        // `base` (0: available; j: popped, j moves ago, capped at the
-        // relapse in moves).
+        // `base` (0: available; j: popped j units ago, capped at the
+        // relapse in units).
         let pow: Vec<usize> = (0..n).map(|i| base.pow(i as u32)).collect();
         let clock = |code: usize, i: usize| (code / pow[i]) % base;
         let per_cell = base.pow(n as u32);
         let k = relapse_units as usize;
         let q = UNITS_PER_HOP as usize;
         let mut id = std::collections::HashMap::<usize, usize>::new();
-        let mut codes = Vec::new();
         let mut edges: Vec<Vec<Edge>> = Vec::new();
         let mut queue = std::collections::VecDeque::new();
-        // A state's number, given at its first sight (and queued then).
-        let mut intern =
-            |code: usize, codes: &mut Vec<usize>, queue: &mut std::collections::VecDeque<(usize, usize)>| {
-                *id.entry(code).or_insert_with(|| {
-                    codes.push(code);
-                    queue.push_back((code, codes.len() - 1));
-                    codes.len() - 1
-                })
-            };
-        let starts: Vec<(Cell, usize)> =
-            cells.iter().map(|&c| (c, intern(index(c) * per_cell, &mut codes, &mut queue))).collect();
-        while let Some((code, from)) = queue.pop_front() {
+        // A state's number, given at its first sight (and queued then): the
+        // queue hands states out in the order of their numbers.
+        let mut intern = |code: usize, queue: &mut std::collections::VecDeque<usize>| {
+            let next = id.len();
+            *id.entry(code).or_insert_with(|| {
+                queue.push_back(code);
+                next
+            })
+        };
+        let mut starts = vec![0; cells.len()];
+        for &c in &cells {
+            starts[index(c)] = intern(index(c) * per_cell, &mut queue);
+        }
+        while let Some(code) = queue.pop_front() {
             let (cell, clocks) = (code / per_cell, code % per_cell);
             let available: u32 = (0..n).filter(|&i| clock(clocks, i) == 0).map(|i| 1u32 << i).sum();
             // The most pops of each (next state, cost).
@@ -283,7 +288,7 @@ impl HopModel {
                             let relapsed = j >= k && away >> i & 1 == 1;
                             next += if relapsed { 0 } else { j } * place;
                         }
-                        let to = intern(hop.to * per_cell + next, &mut codes, &mut queue);
+                        let to = intern(hop.to * per_cell + next, &mut queue);
                         let cost = if units == q { units } else { units - 1 } as u32;
                         let e = out_edges.entry((to, cost)).or_insert(0);
                         *e = (*e).max(subset.count_ones());
@@ -294,16 +299,18 @@ impl HopModel {
                     }
                 }
             }
-            if edges.len() <= from {
-                edges.resize(from + 1, Vec::new());
-            }
             let mut list: Vec<Edge> =
                 out_edges.into_iter().map(|((to, cost), pops)| Edge { to, pops, cost }).collect();
             list.sort_unstable();
-            edges[from] = list;
+            edges.push(list);
         }
-        edges.resize(codes.len(), Vec::new());
-        Ok(Self { edges, starts })
+        let in_reach = hops.iter().flatten().fold(0, |bits, h| bits | h.reach);
+        Ok(Self { edges, starts, in_reach })
+    }
+
+    /// The state of way-point `c` with every bubble available.
+    fn start(&self, grid: &perpetua_world::Grid, c: Cell) -> usize {
+        self.starts[grid.cell_index(c) as usize]
     }
 
     /// One row of the dynamic programme: the most pops of the moves that
@@ -402,22 +409,9 @@ pub fn limit(config: &Config) -> Result<Limit, LimitError> {
     let model = HopModel::build(config, relapse_units)?;
     let uav_pops_per_s = model.rate_bound() / unit_s;
     let grid = &config.world.grid;
-    let r = config.world.acceptance_radius;
-    let bubbles_in_reach = config
-        .world
-        .bubbles
-        .iter()
-        .filter(|b| {
-            let p = Point3::from(b.position);
-            grid.cells().any(|a| {
-                let pa = grid.position(a);
-                (pa - p).norm() < r
-                    || grid
-                        .pruned_moves(a)
-                        .any(|mv| segment_distance(&pa, &grid.position(a.step(mv)), &p) < r)
-            })
-        })
-        .count();
+    // A move's segment holds its start: a bubble within r of a way-point
+    // is in some move's reach (every way-point has a move).
+    let bubbles_in_reach = model.in_reach.count_ones() as usize;
     let uavs = config.experiment.uavs as f64;
     let laws_pops_per_s = bubbles_in_reach as f64 / relapse_s;
     let pops_per_s = (uavs * uav_pops_per_s).min(laws_pops_per_s);
@@ -426,25 +420,23 @@ pub fn limit(config: &Config) -> Result<Limit, LimitError> {
         // The moves that start within the window, and the one running when
         // it opens (its pops may fall inside).
         let most = model.most_pops((w / unit_s).floor() as u32 + 1 + model.max_cost());
-        let start_state = |c: Cell| model.starts.iter().find(|s| s.0 == c).map_or(0, |s| s.1);
         let by_model = match from_starts {
             None => uavs * most.iter().copied().fold(0.0, f64::max),
             Some(sets) => sets
                 .iter()
-                .map(|set| set.iter().map(|&c| most[start_state(c)]).sum::<f64>())
+                .map(|set| set.iter().map(|&c| most[model.start(grid, c)]).sum::<f64>())
                 .fold(0.0, f64::max),
         };
         let by_laws = bubbles_in_reach as f64 * ((w / relapse_s).floor() + 1.0);
         by_model.min(by_laws)
     };
     let sets = config.start_sets();
-    let window_pops = window(crate::sweep::FINAL_WINDOW_S, None);
+    let window_pops = window(crate::metrics::FINAL_WINDOW_S, None);
     let episode_pops = window(config.duration_s, Some(&sets));
     let discounted = model.discounted(config.agent.reward_discount);
-    let start_state = |c: Cell| model.starts.iter().find(|s| s.0 == c).map_or(0, |s| s.1);
     let cumulative_reward_sum = sets
         .iter()
-        .map(|set| set.iter().map(|&c| discounted[start_state(c)]).sum::<f64>())
+        .map(|set| set.iter().map(|&c| discounted[model.start(grid, c)]).sum::<f64>())
         .fold(0.0, f64::max);
     Ok(Limit {
         hop_times,

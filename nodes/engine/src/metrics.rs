@@ -38,6 +38,15 @@ pub struct Sample {
     pub uavs: Vec<UavSample>,
 }
 
+/// The window of the final pop rate, simulated s.
+pub const FINAL_WINDOW_S: f64 = 60.0;
+
+/// Pops per second of `pops` made in the last `window_s` of an episode of
+/// `duration_s` (the whole episode if shorter).
+pub fn pop_rate(pops: u32, duration_s: f64, window_s: f64) -> f64 {
+    f64::from(pops) / duration_s.clamp(f64::MIN_POSITIVE, window_s)
+}
+
 /// A finished episode.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EpisodeResult {
@@ -76,7 +85,7 @@ impl EpisodeResult {
     /// Summed pops per second in the last `window_s` seconds (or the whole
     /// episode if shorter).
     pub fn pop_rate_in_last(&self, window_s: f64) -> f64 {
-        f64::from(self.pops_in_last(window_s)) / self.last().t.clamp(f64::MIN_POSITIVE, window_s)
+        pop_rate(self.pops_in_last(window_s), self.last().t, window_s)
     }
 
     /// Sum over UAVs of the pops at the last sample no later than `t`

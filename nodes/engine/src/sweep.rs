@@ -15,7 +15,8 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 
 use crate::config::{Config, ConfigError};
 use crate::experiment::{claims_of, compare_values, Claim, Comparison, COMPARED_METRICS};
-use crate::metrics::EpisodeResult;
+pub use crate::metrics::FINAL_WINDOW_S;
+use crate::metrics::{pop_rate, EpisodeResult};
 use crate::stats::Summary;
 
 /// One swept key and the values it takes, as TOML values (the text after
@@ -286,32 +287,18 @@ pub struct SweepRow {
     pub duration_s: f64,
 }
 
-/// How long the window of the final pop rate is, simulated s.
-pub const FINAL_WINDOW_S: f64 = 60.0;
-
 impl SweepRow {
     /// The rows of one unit's episodes (in the order run).
     pub fn of_unit(unit: &SweepUnit, episodes: &[EpisodeResult]) -> Vec<SweepRow> {
-        let mut index = std::collections::HashMap::<Algorithm, usize>::new();
-        episodes
-            .iter()
-            .map(|e| {
-                let i = index.entry(e.spec.algorithm).or_default();
-                let episode = *i;
-                *i += 1;
+        crate::episode::numbered(episodes)
+            .map(|(episode, e)| {
                 let last = e.last();
                 SweepRow {
                     values: unit.values.clone(),
                     seed: unit.seed,
                     algorithm: e.spec.algorithm,
                     episode,
-                    starts: e
-                        .spec
-                        .starts
-                        .iter()
-                        .map(|c| format!("({} {} {})", c.ix, c.iy, c.iz))
-                        .collect::<Vec<_>>()
-                        .join(" "),
+                    starts: e.spec.starts_text(),
                     cumulative_reward_sum: e.cumulative_reward_sum(),
                     pops_sum: e.pops_sum(),
                     states_visited_mean: e.states_visited_mean(),
@@ -481,7 +468,7 @@ impl PointSummary {
                 pops_sum: MeanCi::of(&of(a, &|r| f64::from(r.pops_sum))),
                 states_visited_mean: MeanCi::of(&of(a, &|r| r.states_visited_mean)),
                 final_pop_rate: MeanCi::of(&of(a, &|r| {
-                    f64::from(r.pops_last_60s) / r.duration_s.clamp(f64::MIN_POSITIVE, FINAL_WINDOW_S)
+                    pop_rate(r.pops_last_60s, r.duration_s, FINAL_WINDOW_S)
                 })),
             })
             .collect();

@@ -89,12 +89,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let starts: Vec<Point3<f64>> = flat.chunks(3).map(|c| Point3::new(c[0], c[1], c[2])).collect();
     let grid = &config.world.grid;
     if let Some((i, p)) = starts.iter().enumerate().find(|(_, p)| grid.cell_at(p).is_none()) {
-        let ways: Vec<String> =
-            grid.cells().map(|c| format!("{:?}", <[f64; 3]>::from(grid.position(c)))).collect();
         bail!(
-            "parameter 'starts': UAV {i} starts at {:?}, which is not a way-point of the grid; way-points: {}",
+            "parameter 'starts': UAV {i} starts at {:?}, which is not a way-point of the grid; {}",
             <[f64; 3]>::from(*p),
-            ways.join(", ")
+            grid.coordinates_text()
         );
     }
     let n = starts.len();

@@ -428,38 +428,28 @@ impl RosNode {
             let _ = set_tx.send((name.to_owned(), value.clone()));
             Ok(())
         }));
-        // A set at run time is checked as the start value was; one read
-        // only at start is refused (the declarations themselves pass, as
-        // checked above, before `started`).
+        // A set at run time is checked as the start value was (one read
+        // only at start is refused by its descriptor, given below).
         let specs: Vec<ParamSpec> = params.to_vec();
-        let started = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let running = started.clone();
-        options =
-            options.parameter_validator(Box::new(move |name: &str, value: &ParameterValue| {
-                let Some(spec) = specs.iter().find(|p| p.name == name) else {
-                    return Err(format!("parameter '{name}' is not declared"));
-                };
-                let Some(value) = coerce(&spec.default, value) else {
-                    return Err(format!(
-                        "parameter '{name}' is of type {}, not {}",
-                        type_name(&spec.default),
-                        type_name(value)
-                    ));
-                };
-                if running.load(std::sync::atomic::Ordering::SeqCst) && !spec.writable {
-                    return Err(format!(
-                        "parameter '{name}' is read-only: the node reads it at start (restart it with -p {name}:=...)"
-                    ));
-                }
-                spec.check(&value)
-            }));
+        options = options.parameter_validator(Box::new(move |name: &str, value: &ParameterValue| {
+            let Some(spec) = specs.iter().find(|p| p.name == name) else {
+                return Err(format!("parameter '{name}' is not declared"));
+            };
+            let Some(value) = coerce(&spec.default, value) else {
+                return Err(format!(
+                    "parameter '{name}' is of type {}, not {}",
+                    type_name(&spec.default),
+                    type_name(value)
+                ));
+            };
+            spec.check(&value)
+        }));
         let node_name =
             NodeName::new(names.namespace(), &name).map_err(|e| anyhow!("bad node name '{name}': {e:?}"))?;
         let mut node = context()?.new_node(node_name, options).context("creating the node")?;
         for spec in params {
             node.set_parameter_descriptor(spec.descriptor());
         }
-        started.store(true, std::sync::atomic::Ordering::SeqCst);
         let spinner = node.spinner().context("starting the spinner")?;
         let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel();
         let spinner = std::thread::Builder::new()

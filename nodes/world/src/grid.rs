@@ -205,6 +205,18 @@ impl Grid {
         (0..self.cell_count()).map(|i| self.cell_of_index(i))
     }
 
+    /// The way-points' coordinates, for messages that say what is allowed:
+    /// `x must be one of {-2, -1}, y of {0, 1}, z of {2, 3}`.
+    pub fn coordinates_text(&self) -> String {
+        let axis = |a: usize| {
+            let vals: Vec<String> = (0..self.size[a])
+                .map(|i| format!("{}", self.origin[a] + self.spacing * f64::from(i)))
+                .collect();
+            vals.join(", ")
+        };
+        format!("x must be one of {{{}}}, y of {{{}}}, z of {{{}}}", axis(0), axis(1), axis(2))
+    }
+
     /// Unit vector of a grid step, for offsets in metres.
     pub fn step_vector(&self, mv: Move) -> Vector3<f64> {
         let [dx, dy, dz] = mv.delta();

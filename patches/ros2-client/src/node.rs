@@ -812,7 +812,8 @@ impl Node {
 
   /// Gives the descriptor (description, read-only, range) that the
   /// `describe_parameters` service answers for `descriptor.name`; without
-  /// one it is derived from the value (perpetua patch).
+  /// one it is derived from the value. A read-only parameter refuses every
+  /// set from then on (perpetua patch).
   pub fn set_parameter_descriptor(&self, descriptor: crate::parameters::ParameterDescriptor) {
     self.parameters.set_descriptor(descriptor);
   }

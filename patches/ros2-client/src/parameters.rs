@@ -443,7 +443,8 @@ impl ParameterStore {
       .collect()
   }
 
-  /// Gives the descriptor `describe` returns for `descriptor.name`.
+  /// Gives the descriptor `describe` returns for `descriptor.name`; a
+  /// read-only one refuses every later set.
   pub fn set_descriptor(&self, descriptor: ParameterDescriptor) {
     self.descriptors.lock().unwrap().insert(descriptor.name.clone(), descriptor);
   }
@@ -531,6 +532,12 @@ impl ParameterStore {
     if existing.is_none() && !self.allow_undeclared {
       return Err(format!(
         "Setting undeclared parameter '{name}' is not allowed."
+      ));
+    }
+    // A descriptor's read_only, as rclcpp keeps it (perpetua patch).
+    if self.descriptors.lock().unwrap().get(name).is_some_and(|d| d.read_only) {
+      return Err(format!(
+        "parameter '{name}' is read-only: it cannot change after the node has started"
       ));
     }
     if !self.allow_undeclared
