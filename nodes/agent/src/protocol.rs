@@ -6,12 +6,19 @@
 //! and telemetry to publish come out of [`ControllerProtocol::poll_output`];
 //! [`ControllerProtocol::poll_timeout`] says at what simulated time a
 //! retry is due. Nothing here sleeps, reads a clock or does I/O.
+//!
+//! The decisions are the agent's own ([`ControllerProtocol::new`]: a
+//! [`Controller`] decides the moment its UAV needs a move and learns from
+//! each result) or taken from outside ([`ControllerProtocol::external`]:
+//! the need waits in [`ControllerProtocol::decision_request`] until
+//! [`ControllerProtocol::handle_decision`] answers it, as the Python
+//! environment does). Both go through the same phases.
 
 use std::collections::VecDeque;
 
-use perpetua_world::{Move, OtherUav, Severity, StateSpace, StateUpdate, UavState};
+use perpetua_world::{Grid, Move, OtherUav, Severity, StateSpace, StateUpdate, UavState};
 
-use crate::controller::{Controller, Decision};
+use crate::controller::{Controller, Decision, Telemetry};
 
 /// What the controller sends, publishes or logs.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,8 +28,7 @@ pub enum ControllerOutput {
         /// The move.
         mv: Move,
     },
-    /// A decision's goal was accepted: publish its telemetry
-    /// ([`Controller::telemetry`] holds the counters).
+    /// A decision's goal was accepted: publish its telemetry.
     Telemetry {
         /// Simulated time of the decision, s.
         t: f64,
@@ -30,6 +36,8 @@ pub enum ControllerOutput {
         decision: Decision,
         /// The dense index of the state it was made in.
         state_index: u64,
+        /// The agent's counters after it.
+        telemetry: Box<Telemetry>,
     },
     /// Log this.
     Log {
@@ -57,13 +65,30 @@ impl Default for ControllerOptions {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What a decision is made from: the controller's view at the moment its
+/// UAV needs its next move.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecisionRequest {
+    /// Simulated time of the decision, s.
+    pub t: f64,
+    /// The UAV's state (SPEC section 3).
+    pub state: UavState,
+    /// Its dense index.
+    pub state_index: u64,
+    /// What the planner knows of every other UAV.
+    pub others: Vec<OtherUav>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
 enum Phase {
     /// Waiting for this UAV's state (and, in lockstep, its turn) before
     /// the first decision.
     Start,
-    /// The goal of `decision` was sent; waiting for it to be accepted.
-    Sent { decision: Decision, state_index: u64, t: f64 },
+    /// Waiting for the decision from outside.
+    Deciding(DecisionRequest),
+    /// The goal of the move was sent; waiting for it to be accepted. The
+    /// agent's own decision comes with it, for the telemetry.
+    Sent { decision: Option<Decision>, state_index: u64, t: f64 },
     /// Accepted; waiting for its result.
     Running,
     /// Refused or lost: decide again at simulated time `at`.
@@ -74,7 +99,10 @@ enum Phase {
 /// state, and where its goal is.
 #[derive(Debug, Clone)]
 pub struct ControllerProtocol {
-    controller: Controller,
+    uav: usize,
+    /// The agent that decides, or none when decisions come from outside.
+    controller: Option<Controller>,
+    grid: Grid,
     space: StateSpace,
     options: ControllerOptions,
     /// The latest state of every UAV, this one included.
@@ -87,8 +115,28 @@ pub struct ControllerProtocol {
 impl ControllerProtocol {
     /// A controller of `controller`'s UAV among `uavs`, before any state.
     pub fn new(controller: Controller, space: StateSpace, uavs: usize, options: ControllerOptions) -> Self {
+        let uav = controller.uav();
+        Self::with(uav, Some(controller), space, uavs, options)
+    }
+
+    /// A controller of `uav` among `uavs` whose decisions come from outside
+    /// through [`Self::handle_decision`]; the outside learns from the
+    /// rewards and states.
+    pub fn external(uav: usize, space: StateSpace, uavs: usize, options: ControllerOptions) -> Self {
+        Self::with(uav, None, space, uavs, options)
+    }
+
+    fn with(
+        uav: usize,
+        controller: Option<Controller>,
+        space: StateSpace,
+        uavs: usize,
+        options: ControllerOptions,
+    ) -> Self {
         Self {
+            uav,
             controller,
+            grid: space.grid().clone(),
             space,
             options,
             states: vec![None; uavs],
@@ -98,14 +146,55 @@ impl ControllerProtocol {
         }
     }
 
-    /// The agent.
-    pub fn controller(&self) -> &Controller {
-        &self.controller
+    /// The agent, when it decides here (not from outside).
+    pub fn controller(&self) -> Option<&Controller> {
+        self.controller.as_ref()
     }
 
     /// This controller's UAV.
     pub fn uav(&self) -> usize {
-        self.controller.uav()
+        self.uav
+    }
+
+    /// The decision awaited from outside, if any.
+    pub fn decision_request(&self) -> Option<&DecisionRequest> {
+        match &self.phase {
+            Phase::Deciding(request) => Some(request),
+            _ => None,
+        }
+    }
+
+    /// The moves the UAV may make from `waypoint`: the thesis's pruned
+    /// action list (the moves that stay on the grid).
+    pub fn legal_moves(&self, waypoint: perpetua_world::Cell) -> impl Iterator<Item = Move> + '_ {
+        self.grid.pruned_moves(waypoint)
+    }
+
+    /// The decision from outside: `mv` is sent as the goal. Refused, with
+    /// the legal moves named, when no decision is awaited or `mv` would
+    /// leave the grid.
+    pub fn handle_decision(&mut self, mv: Move) -> Result<(), String> {
+        let Phase::Deciding(request) = &self.phase else {
+            return Err(format!("uav_{} does not need a decision now", self.uav));
+        };
+        let from = request.state.waypoint;
+        if !self.grid.pruned_moves(from).any(|m| m == mv) {
+            let legal: Vec<String> =
+                self.grid.pruned_moves(from).map(|m| format!("{} ({})", m.index(), m.name())).collect();
+            return Err(format!(
+                "uav_{}: {} ({}) leaves the grid from way-point ({} {} {}); legal moves there: {}",
+                self.uav,
+                mv.index(),
+                mv.name(),
+                from.ix,
+                from.iy,
+                from.iz,
+                legal.join(", ")
+            ));
+        }
+        let (state_index, t) = (request.state_index, request.t);
+        self.send(mv, None, state_index, t);
+        Ok(())
     }
 
     /// Whether a goal has been sent and not yet answered.
@@ -150,13 +239,16 @@ impl ControllerProtocol {
 
     /// The answer to the goal sent.
     pub fn handle_goal_response(&mut self, accepted: bool) {
-        let Phase::Sent { decision, state_index, t } = self.phase else { return };
+        let Phase::Sent { decision, state_index, t, .. } = self.phase else { return };
         if accepted {
-            self.outputs.push_back(ControllerOutput::Telemetry { t, decision, state_index });
+            if let (Some(decision), Some(c)) = (decision, &self.controller) {
+                let telemetry = Box::new(*c.telemetry());
+                self.outputs.push_back(ControllerOutput::Telemetry { t, decision, state_index, telemetry });
+            }
             self.phase = Phase::Running;
         } else {
             // The action server logged why; decide again a little later.
-            self.controller.abandon();
+            self.abandon();
             self.phase = Phase::Retry { at: self.retry_at() };
             self.try_decide();
         }
@@ -166,9 +258,9 @@ impl ControllerProtocol {
     pub fn handle_goal_lost(&mut self, why: &str) {
         match self.phase {
             // The goal never ran: its draws are undone.
-            Phase::Sent { .. } => self.controller.abandon(),
+            Phase::Sent { .. } => self.abandon(),
             Phase::Running => {}
-            Phase::Start | Phase::Retry { .. } => return,
+            Phase::Start | Phase::Deciding(_) | Phase::Retry { .. } => return,
         }
         self.outputs.push_back(ControllerOutput::Log {
             severity: Severity::Warn,
@@ -186,8 +278,16 @@ impl ControllerProtocol {
             return;
         }
         self.now = self.now.max(t);
-        self.controller.learn(reward, &reached);
+        if let Some(c) = &mut self.controller {
+            c.learn(reward, &reached);
+        }
         self.decide(reached, t);
+    }
+
+    fn abandon(&mut self) {
+        if let Some(c) = &mut self.controller {
+            c.abandon();
+        }
     }
 
     fn retry_at(&self) -> f64 {
@@ -202,7 +302,7 @@ impl ControllerProtocol {
         let ready = match self.phase {
             Phase::Start => !self.options.lockstep || self.my_first_turn(),
             Phase::Retry { at } => self.now + 1e-9 >= at,
-            Phase::Sent { .. } | Phase::Running => false,
+            Phase::Deciding(_) | Phase::Sent { .. } | Phase::Running => false,
         };
         let Some(own) = self.states[self.uav()].filter(|s| ready && s.target.is_none()) else { return };
         let state = self.space.state(own.state_index);
@@ -225,9 +325,18 @@ impl ControllerProtocol {
             .filter(|(j, _)| *j != uav)
             .filter_map(|(j, s)| s.map(|s| OtherUav { uav: j, waypoint: s.waypoint, target: s.target }))
             .collect();
-        let decision = self.controller.decide(t, &state, &others);
         let state_index = self.space.index(&state);
-        self.outputs.push_back(ControllerOutput::SendGoal { mv: decision.mv });
+        match &mut self.controller {
+            Some(c) => {
+                let decision = c.decide(t, &state, &others);
+                self.send(decision.mv, Some(decision), state_index, t);
+            }
+            None => self.phase = Phase::Deciding(DecisionRequest { t, state, state_index, others }),
+        }
+    }
+
+    fn send(&mut self, mv: Move, decision: Option<Decision>, state_index: u64, t: f64) {
+        self.outputs.push_back(ControllerOutput::SendGoal { mv });
         self.phase = Phase::Sent { decision, state_index, t };
     }
 }
@@ -289,7 +398,7 @@ mod tests {
         a.handle_timeout(0.1);
         let retried = outputs(&mut a);
         assert_eq!(retried, first, "the refused decision's draws are made again");
-        assert_eq!(a.controller().telemetry().decisions, 1);
+        assert_eq!(a.controller().unwrap().telemetry().decisions, 1);
         a.handle_goal_response(true);
         assert!(matches!(outputs(&mut a)[..], [ControllerOutput::Telemetry { .. }]));
         assert!(a.awaiting_result());
@@ -301,7 +410,7 @@ mod tests {
         };
         a.handle_result(1, reached, 2.2);
         assert!(matches!(outputs(&mut a)[..], [ControllerOutput::SendGoal { .. }]));
-        assert_eq!(a.controller().telemetry().rewards, 1);
+        assert_eq!(a.controller().unwrap().telemetry().rewards, 1);
         // The controller that was never refused made the same first decision.
         assert_eq!(outputs(&mut b), first);
     }

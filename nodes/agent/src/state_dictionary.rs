@@ -84,7 +84,7 @@ mod move_set {
 }
 
 /// The state dictionary, keyed by the dense state index.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StateDictionary {
     grid: Grid,
     space: StateSpace,
@@ -110,6 +110,11 @@ impl StateDictionary {
     /// The dense index of a state.
     pub fn index(&self, s: &UavState) -> u64 {
         self.space.index(s)
+    }
+
+    /// Each visited state's dense index and action q-values, in no order.
+    pub fn entries(&self) -> impl Iterator<Item = (u64, &ActionValues)> {
+        self.entries.iter().map(|(&i, v)| (i, v))
     }
 
     /// Whether the state of dense index `index` has been visited.

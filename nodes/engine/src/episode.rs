@@ -10,14 +10,14 @@ use nalgebra::Point3;
 use perpetua_agent::{Algorithm, Controller, ControllerOptions, ControllerOutput, ControllerProtocol};
 use perpetua_physics::{Pacing, PhysicsOutput, PhysicsProtocol, PhysicsSim};
 use perpetua_world::{
-    ActionServerProtocol, Cell, GoalStatus, MoveGoal, ServerOptions, ServerOutput, StateSpace,
+    ActionServerProtocol, Cell, GoalStatus, Move, MoveGoal, ServerOptions, ServerOutput, StateSpace,
 };
 use serde::Serialize;
 
 use crate::config::Config;
 use crate::metrics::{DecisionRecord, EpisodeMetrics};
 pub use crate::metrics::{EpisodeResult, Sample, UavSample};
-use crate::seeds::{stream_seed, Component};
+use crate::seeds::{stream_seed_labelled, Component};
 
 /// Which episode to run.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -83,6 +83,19 @@ impl<O: EpisodeObserver> EpisodeObserver for Option<O> {
 pub struct NoObserver;
 impl EpisodeObserver for NoObserver {}
 
+/// Who decides the UAVs' moves.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Deciders {
+    /// Every UAV runs the built-in algorithm of the episode's spec.
+    BuiltIn,
+    /// The decisions come from outside ([`Engine::decide`]); `seed_label`
+    /// is hashed into the seeds in place of an algorithm's name.
+    External {
+        /// The name in the seed derivation ([`crate::seeds`]).
+        seed_label: String,
+    },
+}
+
 /// The protocols of one episode and the bus between them.
 pub struct Engine {
     spec: EpisodeSpec,
@@ -91,30 +104,54 @@ pub struct Engine {
     controllers: Vec<ControllerProtocol>,
     metrics: EpisodeMetrics,
     started: bool,
+    /// The tick being delivered: its acknowledgement once the server gave it.
+    open_tick: Option<Option<f64>>,
     failed_moves: u64,
     goals_sent: u64,
 }
 
 impl Engine {
-    /// An episode at t = 0 with every UAV at rest at its start.
+    /// An episode at t = 0 with every UAV at rest at its start, each
+    /// running `spec`'s algorithm.
     pub fn new(config: &Config, spec: EpisodeSpec) -> Self {
+        Self::with_deciders(config, spec, &Deciders::BuiltIn)
+    }
+
+    /// An episode whose moves are decided outside ([`Self::decide`]); the
+    /// streams are seeded with `seed_label` in place of an algorithm name
+    /// (the label `q` gives the physics of the experiment's q episodes).
+    pub fn external(config: &Config, starts: Vec<Cell>, seed_label: &str) -> Self {
+        // The spec's algorithm names no agent here; metrics use it only
+        // for Algorithm 1's eps, which external agents report themselves.
+        let spec = EpisodeSpec { algorithm: Algorithm::Random, starts };
+        Self::with_deciders(config, spec, &Deciders::External { seed_label: seed_label.to_owned() })
+    }
+
+    fn with_deciders(config: &Config, spec: EpisodeSpec, deciders: &Deciders) -> Self {
         let grid = &config.world.grid;
         let n = spec.starts.len();
         let starts: Vec<Point3<f64>> = spec.starts.iter().map(|&c| grid.position(c)).collect();
-        let seed = |c| stream_seed(config.seed, spec.algorithm, grid, &spec.starts, c);
+        let label = match deciders {
+            Deciders::BuiltIn => spec.algorithm.name(),
+            Deciders::External { seed_label } => seed_label.as_str(),
+        };
+        let seed = |c| stream_seed_labelled(config.seed, label, grid, &spec.starts, c);
         let noise: Vec<u64> = (0..n).map(|u| seed(Component::Physics(u))).collect();
         let space = StateSpace::new(grid, config.world.bubbles.len()).expect("checked by the config loader");
         let options = ControllerOptions { lockstep: true, ..ControllerOptions::default() };
         let controllers = (0..n)
-            .map(|u| {
-                let c = Controller::new(
-                    u,
-                    spec.algorithm,
-                    config.agent,
-                    &config.world,
-                    seed(Component::Agent(u)),
-                );
-                ControllerProtocol::new(c, space.clone(), n, options)
+            .map(|u| match deciders {
+                Deciders::BuiltIn => {
+                    let c = Controller::new(
+                        u,
+                        spec.algorithm,
+                        config.agent,
+                        &config.world,
+                        seed(Component::Agent(u)),
+                    );
+                    ControllerProtocol::new(c, space.clone(), n, options)
+                }
+                Deciders::External { .. } => ControllerProtocol::external(u, space.clone(), n, options),
             })
             .collect();
         let sim = PhysicsSim::new(config.physics, &starts, &noise);
@@ -129,6 +166,7 @@ impl Engine {
             controllers,
             metrics: EpisodeMetrics::new(config, spec.algorithm, n),
             started: false,
+            open_tick: None,
             failed_moves: 0,
             goals_sent: 0,
             spec,
@@ -155,9 +193,14 @@ impl Engine {
         &self.server
     }
 
-    /// The controller of `uav`.
-    pub fn controller(&self, uav: usize) -> &Controller {
+    /// The controller of `uav`: its agent, when it decides in the engine.
+    pub fn controller(&self, uav: usize) -> Option<&Controller> {
         self.controllers[uav].controller()
+    }
+
+    /// The protocol of `uav`'s controller.
+    pub fn controller_protocol(&self, uav: usize) -> &ControllerProtocol {
+        &self.controllers[uav]
     }
 
     /// The metrics now.
@@ -171,6 +214,57 @@ impl Engine {
     /// the physics integrates the next one. At the first call the tick is
     /// t = 0: the laws run once before the first decisions.
     pub fn step(&mut self, observer: &mut dyn EpisodeObserver) {
+        let waiting = self.advance(observer);
+        assert!(waiting.is_empty(), "built-in agents decide within their tick");
+    }
+
+    /// Runs ticks until a UAV's decision is awaited from outside (their
+    /// ids, in order, are returned; answer each with [`Self::decide`]) or
+    /// until the end of the tick when every agent decides here (an empty
+    /// list). Decisions that come due together in the engine are awaited
+    /// together, in the order the engine would have made them.
+    pub fn advance(&mut self, observer: &mut dyn EpisodeObserver) -> Vec<usize> {
+        loop {
+            let ack = match self.open_tick {
+                Some(ack) => ack,
+                None => {
+                    self.begin_tick(observer);
+                    None
+                }
+            };
+            let ack = self.deliver(observer).or(ack);
+            match ack {
+                Some(t) => {
+                    self.open_tick = None;
+                    self.physics.handle_tick_ack(t);
+                    self.metrics.end_of_tick(t, self.physics.is_finished());
+                    let external = self.controllers.iter().any(|c| c.controller().is_none());
+                    if !external || self.physics.is_finished() {
+                        return Vec::new();
+                    }
+                }
+                None => {
+                    self.open_tick = Some(None);
+                    let waiting: Vec<usize> = (0..self.controllers.len())
+                        .filter(|&u| self.controllers[u].decision_request().is_some())
+                        .collect();
+                    assert!(!waiting.is_empty(), "in lockstep a tick ends once every UAV has its next goal");
+                    return waiting;
+                }
+            }
+        }
+    }
+
+    /// The decision awaited from outside for `uav`: its move, sent as
+    /// the UAV's goal when the engine next advances. Refused (the reason
+    /// names the legal moves) when `uav` is not awaited or `mv` leaves the
+    /// grid.
+    pub fn decide(&mut self, uav: usize, mv: Move) -> Result<(), String> {
+        let c = self.controllers.get_mut(uav).ok_or_else(|| format!("there is no uav_{uav}"))?;
+        c.handle_decision(mv)
+    }
+
+    fn begin_tick(&mut self, observer: &mut dyn EpisodeObserver) {
         if !self.started {
             self.started = true;
             self.physics.start(0.0);
@@ -188,6 +282,11 @@ impl Engine {
                     .expect("the physics' own poses are well formed");
             }
         }
+    }
+
+    /// Delivers every output until none is left; the tick's
+    /// acknowledgement, if the server gave it.
+    fn deliver(&mut self, observer: &mut dyn EpisodeObserver) -> Option<f64> {
         let mut ack = None;
         loop {
             let mut delivered = false;
@@ -208,12 +307,9 @@ impl Engine {
                 }
             }
             if !delivered {
-                break;
+                return ack;
             }
         }
-        let t = ack.expect("in lockstep every UAV has its next goal by the end of the tick");
-        self.physics.handle_tick_ack(t);
-        self.metrics.end_of_tick(t, self.physics.is_finished());
     }
 
     fn deliver_server_output(&mut self, out: ServerOutput) {
@@ -256,9 +352,8 @@ impl Engine {
                 let verdict = self.server.handle_goal(uav, id, Ok(MoveGoal::Step(mv)));
                 self.controllers[uav].handle_goal_response(verdict.accepted);
             }
-            ControllerOutput::Telemetry { decision, .. } => {
-                let telemetry = self.controllers[uav].controller().telemetry();
-                self.metrics.on_decision(uav, DecisionRecord::new(&decision, telemetry));
+            ControllerOutput::Telemetry { decision, telemetry, .. } => {
+                self.metrics.on_decision(uav, DecisionRecord::new(&decision, &telemetry));
             }
             ControllerOutput::Log { .. } => {}
         }
@@ -269,6 +364,11 @@ impl Engine {
         while !self.started || !self.finished() {
             self.step(observer);
         }
+        self.result()
+    }
+
+    /// The episode so far as a result.
+    pub fn result(self) -> EpisodeResult {
         EpisodeResult {
             off_target_pops: self.server.core().off_target_pops(),
             failed_moves: self.failed_moves,

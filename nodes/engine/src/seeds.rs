@@ -51,8 +51,21 @@ pub fn stream_seed(
     starts: &[Cell],
     component: Component,
 ) -> u64 {
+    stream_seed_labelled(seed, algorithm.name(), grid, starts, component)
+}
+
+/// As [`stream_seed`] with any name in place of the algorithm's: the
+/// label of an episode whose decisions come from outside (the Python
+/// environment's `seed_label`).
+pub fn stream_seed_labelled(
+    seed: u64,
+    label: &str,
+    grid: &Grid,
+    starts: &[Cell],
+    component: Component,
+) -> u64 {
     let mut h = splitmix64(seed);
-    h = splitmix64(h ^ fnv1a(algorithm.name()));
+    h = splitmix64(h ^ fnv1a(label));
     for &c in starts {
         h = splitmix64(h ^ grid.cell_index(c));
     }

@@ -132,10 +132,9 @@ impl EpisodeObserver for BagRecorder {
     }
 
     fn on_controller_output(&mut self, output: &ControllerOutput, controller: &ControllerProtocol) {
-        if let ControllerOutput::Telemetry { t, decision, state_index } = output {
+        if let ControllerOutput::Telemetry { t, decision, state_index, telemetry } = output {
             let uav = controller.uav();
-            let tel = controller.controller().telemetry();
-            let m = telemetry_message(uav, self.algorithm, decision, tel, *t, *state_index);
+            let m = telemetry_message(uav, self.algorithm, decision, telemetry, *t, *state_index);
             self.put(uav_topic_index(uav, TELEMETRY), *t, &m);
         }
     }

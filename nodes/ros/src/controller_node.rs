@@ -228,12 +228,12 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                             at: tokio::time::Instant::now(),
                         };
                     }
-                    ControllerOutput::Telemetry { t, decision, state_index } => {
+                    ControllerOutput::Telemetry { t, decision, state_index, telemetry } => {
                         let msg = perpetua_graph::messages::telemetry_message(
                             uav,
                             algorithm,
                             &decision,
-                            protocol.controller().telemetry(),
+                            &telemetry,
                             t,
                             state_index,
                         );

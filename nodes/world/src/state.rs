@@ -136,6 +136,11 @@ impl StateSpace {
         Some(Self { grid: grid.clone(), bubbles, pow3 })
     }
 
+    /// The grid of the way-points.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
     /// Number of states: 1080 for the thesis's world.
     pub fn size(&self) -> u64 {
         self.grid.cell_count() * self.pow3 * 5

@@ -61,10 +61,10 @@ fn a_uav_starting_on_a_bubble_pops_it_at_t0_as_its_first_moves_reward() {
     engine.step(&mut NoObserver);
     assert_eq!(engine.server().core().pops(), &[1, 0]);
     assert_eq!(engine.sample().uavs[0].cumulative_reward, 0.0, "not credited before the move ends");
-    while engine.controller(0).telemetry().moves_finished == 0 {
+    while engine.controller(0).unwrap().telemetry().moves_finished == 0 {
         engine.step(&mut NoObserver);
     }
-    assert!(engine.controller(0).telemetry().cumulative_reward >= 1.0);
+    assert!(engine.controller(0).unwrap().telemetry().cumulative_reward >= 1.0);
 }
 
 #[test]
@@ -74,7 +74,7 @@ fn rewards_of_moves_still_running_at_the_end_are_pops_but_not_learned() {
         engine.step(&mut NoObserver);
     }
     for (u, &pops) in engine.server().core().pops().iter().enumerate() {
-        let c = engine.controller(u);
+        let c = engine.controller(u).unwrap();
         let learned = c.telemetry().rewards;
         assert!(learned <= u64::from(pops));
         assert!(u64::from(pops) - learned <= 1, "at most the running move's pop is unlearned");
@@ -121,4 +121,90 @@ fn a_single_uav_runs() {
     let r = run_episode(&c, EpisodeSpec { algorithm: Algorithm::QHtn, starts: c.start_sets()[1].clone() });
     assert!(r.pops_sum() > 10);
     assert_eq!(r.last().collisions, 0);
+}
+
+/// An agent outside the engine, as the Python environment's users are:
+/// it learns from the bubbles credited to its UAV since it last learned
+/// (since t = 0 the first time: a pop at t = 0 is its first move's) and
+/// decides from the request's state.
+struct OutsideAgent {
+    controller: Controller,
+    pops_learned: u32,
+}
+
+fn run_outside(c: &Config, s: &EpisodeSpec) -> (Vec<Controller>, Vec<u32>, Vec<usize>) {
+    let grid = &c.world.grid;
+    let mut agents: Vec<OutsideAgent> = (0..s.starts.len())
+        .map(|u| OutsideAgent {
+            controller: Controller::new(
+                u,
+                s.algorithm,
+                c.agent,
+                &c.world,
+                crate::seeds::stream_seed(c.seed, s.algorithm, grid, &s.starts, Component::Agent(u)),
+            ),
+            pops_learned: 0,
+        })
+        .collect();
+    let mut engine = Engine::external(c, s.starts.clone(), s.algorithm.name());
+    let mut acting = Vec::new();
+    loop {
+        let waiting = engine.advance(&mut NoObserver);
+        if engine.finished() {
+            assert!(waiting.is_empty());
+            break;
+        }
+        acting.push(waiting.len());
+        for u in waiting {
+            let request = engine.controller_protocol(u).decision_request().expect("awaited").clone();
+            let a = &mut agents[u];
+            let pops = engine.server().core().pops()[u];
+            if a.controller.awaiting_result() {
+                a.controller.learn(pops - a.pops_learned, &request.state);
+                a.pops_learned = pops;
+            }
+            let d = a.controller.decide(request.t, &request.state, &request.others);
+            engine.decide(u, d.mv).expect("the agent's moves are legal");
+        }
+    }
+    let pops = engine.server().core().pops().to_vec();
+    (agents.into_iter().map(|a| a.controller).collect(), pops, acting)
+}
+
+#[test]
+fn decisions_taken_from_outside_give_the_built_in_episode_bit_for_bit() {
+    let c = short(120.0);
+    for algorithm in Algorithm::ALL {
+        for s in [spec(algorithm, (0, 1, 0), (1, 1, 1)), spec(algorithm, (0, 0, 0), (1, 1, 1))] {
+            let mut built_in = Engine::new(&c, s.clone());
+            while !built_in.started || !built_in.finished() {
+                built_in.step(&mut NoObserver);
+            }
+            let (outside, pops, acting) = run_outside(&c, &s);
+            assert_eq!(pops, built_in.server().core().pops(), "{algorithm}");
+            for (u, o) in outside.iter().enumerate() {
+                let b = built_in.controller(u).unwrap();
+                assert_eq!(o.telemetry(), b.telemetry(), "{algorithm} uav {u}");
+                assert_eq!(o.dictionary(), b.dictionary(), "{algorithm} uav {u}");
+                assert!(o.telemetry().decisions > 20);
+            }
+            // The first turn in lockstep: UAV 0, then UAV 1, alone at t = 0.
+            assert_eq!(acting[..2], [1, 1]);
+        }
+    }
+}
+
+#[test]
+fn an_outside_decision_off_the_grid_or_not_awaited_is_refused_naming_the_legal_moves() {
+    let c = short(10.0);
+    let mut engine = Engine::external(&c, vec![Cell::new(0, 0, 0), Cell::new(1, 1, 1)], "external");
+    assert_eq!(engine.advance(&mut NoObserver), [0]);
+    let e = engine.decide(0, Move::MoveLeft).unwrap_err();
+    assert!(e.contains("uav_0: 0 (move_left) leaves the grid"), "{e}");
+    assert!(e.contains("legal moves there: 1 (move_right), 3 (move_forward), 5 (move_up)"), "{e}");
+    let e = engine.decide(1, Move::MoveLeft).unwrap_err();
+    assert_eq!(e, "uav_1 does not need a decision now");
+    assert_eq!(engine.decide(2, Move::MoveLeft).unwrap_err(), "there is no uav_2");
+    engine.decide(0, Move::MoveRight).unwrap();
+    assert_eq!(engine.advance(&mut NoObserver), [1]);
 }
