@@ -31,7 +31,18 @@ if ! cmp -s tests/python/requirements.txt "$stamp" 2>/dev/null; then
 fi
 export PERPETUA_PYTHON="$PWD/$venv/bin/python"
 
+# The PettingZoo environment, built from this tree as a user's
+# `pip install ./python` builds it (maturin, already in the venv, is the
+# build backend; without build isolation pip does not fetch it again).
+echo "tests/run.sh: pip install ./python"
+PATH="$PWD/$venv/bin:$PATH" "$venv/bin/pip" install --quiet --disable-pip-version-check \
+  --no-build-isolation --no-deps --force-reinstall ./python
+
 # Tests run in release: the experiment-level tests simulate hours of
 # episodes, which takes seconds optimised and minutes in debug.
 cargo test --release --workspace --all-features --all-targets "$@"
 cargo test --release --workspace --all-features --doc
+
+# The environment's tests, PettingZoo's own among them; the CLI they
+# compare error messages with is the one cargo just built.
+PERPETUA_BIN="$PWD/target/release/perpetua" "$venv/bin/python" -m pytest -q python/tests

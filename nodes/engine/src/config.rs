@@ -90,6 +90,17 @@ impl Config {
     /// Defaults, then the world file (if any), then `key=value` overrides;
     /// checked.
     pub fn load(world_file: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
+        Self::load_layers(world_file, Table::new(), overrides)
+    }
+
+    /// As [`Self::load`], with `layer` (a world file's tables, given as
+    /// values, e.g. from Python keyword arguments) over the world file and
+    /// under the `key=value` overrides.
+    pub fn load_layers(
+        world_file: Option<&Path>,
+        layer: Table,
+        overrides: &[String],
+    ) -> Result<Self, ConfigError> {
         let mut table = parse_table(DEFAULT_CONFIG_TOML, "the embedded defaults")?;
         if let Some(path) = world_file {
             let text = std::fs::read_to_string(path).map_err(|e| {
@@ -98,6 +109,7 @@ impl Config {
             let file = parse_table(&text, &format!("world file {}", path.display()))?;
             merge(&mut table, file);
         }
+        merge(&mut table, layer);
         for o in overrides {
             apply_override(&mut table, o)?;
         }

@@ -1,0 +1,26 @@
+"""perpetua for reinforcement-learning researchers: the thesis's perpetual
+sparse reward problem (UAVs collecting reward bubbles that reappear a few
+seconds after being popped) as PettingZoo environments over perpetua's Rust
+core, the engine the experiment runs.
+
+    import perpetua
+    env = perpetua.parallel_env(duration_s=60.0)   # or perpetua.env(): AEC
+    observations, infos = env.reset(seed=1)
+
+See README "For RL researchers" and SPEC "The Python environment".
+"""
+
+from . import agents
+from ._core import check_config, compare, experiment
+from .env import PerpetuaAECEnv, PerpetuaParallelEnv, env, parallel_env
+
+__all__ = [
+    "PerpetuaAECEnv",
+    "PerpetuaParallelEnv",
+    "agents",
+    "check_config",
+    "compare",
+    "env",
+    "experiment",
+    "parallel_env",
+]

@@ -1,0 +1,298 @@
+"""The perpetual sparse reward problem as PettingZoo environments.
+
+Both forms drive one Rust engine (``perpetua._core.Core``), the engine the
+experiment runs, with the decisions taken from Python. The semantics are
+SPEC's section "The Python environment"; in short:
+
+* agents ``uav_0`` .. ``uav_{n-1}``; actions ``Discrete(6)``: move_left,
+  move_right, move_backward, move_forward, move_down, move_up;
+* a step runs the world until at least one UAV needs a decision (a
+  semi-Markov step): ``infos[agent]["acts"]`` says whether the agent acts
+  in the next step, ``infos[agent]["tau"]`` the simulated time since its
+  last decision (discount by ``gamma ** tau``);
+* observations: ``{"observation": the thesis's state (way-point ix iy iz,
+  one time reward per bubble: 0 recently popped, 1 popped a while ago,
+  2 available; the direction of the adjacent other UAV 0-4),
+  "state_index": its dense index, "action_mask": the legal moves}``;
+* rewards: the bubbles credited to each agent in the step;
+* truncation at the episode's duration; never termination.
+"""
+
+from __future__ import annotations
+
+import operator
+import weakref
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import AECEnv, ParallelEnv
+
+from . import _core
+
+__all__ = ["PerpetuaParallelEnv", "PerpetuaAECEnv", "parallel_env", "env"]
+
+_DIRECTIONS = 5
+_TIME_REWARDS = 3
+
+
+def _config_kwargs(config: dict[str, Any]) -> tuple[str | None, dict[str, Any], list[str], str]:
+    config = dict(config)
+    world_file = config.pop("world_file", None)
+    overrides = config.pop("set", None) or []
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    seed_label = config.pop("seed_label", "external")
+    return (None if world_file is None else str(world_file)), config, list(overrides), seed_label
+
+
+class LegalMoves(spaces.Discrete):
+    """``Discrete(6)``, whose ``sample()`` without a mask draws among the
+    agent's legal moves now (its observation's action mask): a random
+    policy that never leaves the grid, as the environment requires."""
+
+    def __init__(self, n: int, env: "PerpetuaParallelEnv", uav: int):
+        super().__init__(n)
+        self._env = weakref.ref(env)
+        self._uav = uav
+
+    def sample(self, mask=None, probability=None):
+        env = self._env()
+        if mask is None and probability is None and env is not None and env._masks is not None:
+            mask = env._masks[env.possible_agents[self._uav]]
+        return super().sample(mask=mask, probability=probability)
+
+
+class PerpetuaParallelEnv(ParallelEnv):
+    """The environment, every acting agent deciding at once.
+
+    Keyword arguments are the world file's keys (``duration_s=60.0``,
+    ``world={"acceptance_radius": 0.9}``, ``experiment={"uavs": 3}`` ...),
+    checked as the command line checks them; also ``world_file`` (a path),
+    ``set`` (``["world.acceptance_radius=0.9"]``, as ``--set``) and
+    ``seed_label`` (the name hashed into the seeds in place of an
+    algorithm's; ``"q"`` gives the physics of the experiment's q episodes).
+    """
+
+    metadata = {"name": "perpetua_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(self, render_mode: str | None = None, **config: Any):
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode {render_mode!r} is not offered; record a bag with the perpetua CLI and open it in Foxglove"
+            )
+        self.render_mode = None
+        world_file, table, overrides, seed_label = _config_kwargs(config)
+        self._core = _core.Core(world_file, table, overrides, seed_label)
+        core = self._core
+        self.possible_agents = [f"uav_{i}" for i in range(core.uavs)]
+        self.agents: list[str] = []
+        self._ids = {a: i for i, a in enumerate(self.possible_agents)}
+        self._masks: dict[str, np.ndarray] | None = None
+        nvec = np.array(list(core.grid_size) + [_TIME_REWARDS] * len(core.bubbles) + [_DIRECTIONS], dtype=np.int64)
+        self._observation_spaces = {
+            a: spaces.Dict(
+                {
+                    "observation": spaces.MultiDiscrete(nvec),
+                    "state_index": spaces.Discrete(core.state_count),
+                    "action_mask": spaces.Box(0, 1, (len(core.moves),), dtype=np.int8),
+                }
+            )
+            for a in self.possible_agents
+        }
+        self._action_spaces = {a: LegalMoves(len(core.moves), self, i) for a, i in self._ids.items()}
+
+    # -- spaces ------------------------------------------------------------
+
+    def observation_space(self, agent: str) -> gymnasium.Space:
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.Space:
+        return self._action_spaces[agent]
+
+    @property
+    def moves(self) -> list[str]:
+        """The move of each action index."""
+        return list(self._core.moves)
+
+    @property
+    def core(self) -> _core.Core:
+        """The Rust engine underneath (for ``perpetua.agents``)."""
+        return self._core
+
+    # -- the episode -------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Starts an episode: ``seed`` seeds the world's randomness (the
+        physics' noise, and the start set when ``options`` gives no
+        ``"starts"``: a list of ``[ix, iy, iz]`` way-points, one per UAV).
+        Without a seed, the seeds follow on from the last one given (the
+        configuration's ``seed`` at first)."""
+        starts = (options or {}).get("starts")
+        if starts is not None:
+            starts = [[operator.index(v) for v in s] for s in starts]
+        if seed is not None:
+            seed = operator.index(seed)
+            if seed < 0:
+                raise ValueError(f"seed {seed} is negative; give an integer from 0 to 2**64 - 1")
+        self._core.reset(seed, starts)
+        self.agents = self.possible_agents[:]
+        observations, _, _, _, infos = self._view()
+        return observations, infos
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("the episode is over; call reset()")
+        unknown = [a for a in actions if a not in self._ids]
+        if unknown:
+            raise ValueError(f"unknown agent {unknown[0]!r}; the agents are {', '.join(self.possible_agents)}")
+        chosen = []
+        for agent, action in actions.items():
+            if action is None:
+                continue
+            try:
+                chosen.append((self._ids[agent], operator.index(action)))
+            except TypeError:
+                raise ValueError(
+                    f"{agent}: action {action!r} is not an integer; the action space is Discrete(6): "
+                    + ", ".join(f"{i} ({m})" for i, m in enumerate(self._core.moves))
+                ) from None
+        self._core.step(chosen)
+        observations, rewards, over, masks, infos = self._view()
+        terminations = dict.fromkeys(self.agents, False)
+        truncations = dict.fromkeys(self.agents, over)
+        if over:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def close(self):
+        pass
+
+    def render(self):
+        return None
+
+    def state(self) -> np.ndarray:
+        """Every agent's observed state, stacked."""
+        return np.stack([self._observe(i)["observation"] for i in range(len(self.possible_agents))])
+
+    # -- what the agents see -----------------------------------------------
+
+    def _observe(self, uav: int) -> dict[str, Any]:
+        fields, index, mask = self._core.observe(uav)
+        return {
+            "observation": np.asarray(fields, dtype=np.int64),
+            "state_index": np.int64(index),
+            "action_mask": np.asarray(mask, dtype=np.int8),
+        }
+
+    def _view(self):
+        """Observations, rewards, whether the episode is over, masks and
+        infos, from one call into the core."""
+        t, over, acting, rewards, uavs = self._core.view()
+        observations, infos, masks = {}, {}, {}
+        for (agent, i), (fields, index, mask, tau, others) in zip(self._ids.items(), uavs):
+            mask = np.asarray(mask, dtype=np.int8)
+            masks[agent] = mask
+            observations[agent] = {
+                "observation": np.asarray(fields, dtype=np.int64),
+                "state_index": np.int64(index),
+                "action_mask": mask,
+            }
+            infos[agent] = {"acts": i in acting, "t": t, "tau": tau, "others": others}
+        self._masks = masks
+        return observations, dict(zip(self.possible_agents, map(float, rewards))), over, masks, infos
+
+
+class PerpetuaAECEnv(AECEnv):
+    """The environment one decision at a time: ``agent_selection`` is a UAV
+    that needs a decision; when every acting UAV has acted the world runs
+    to the next decision. At the end each agent is selected once more for
+    its final ``step(None)``. Takes the same keyword arguments as
+    :class:`PerpetuaParallelEnv`."""
+
+    metadata = {"name": "perpetua_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(self, render_mode: str | None = None, **config: Any):
+        super().__init__()
+        self._parallel = PerpetuaParallelEnv(render_mode=render_mode, **config)
+        self.render_mode = None
+        self.possible_agents = self._parallel.possible_agents[:]
+        self.agents = []
+
+    def observation_space(self, agent: str) -> gymnasium.Space:
+        return self._parallel.observation_space(agent)
+
+    def action_space(self, agent: str) -> gymnasium.Space:
+        return self._parallel.action_space(agent)
+
+    @property
+    def core(self) -> _core.Core:
+        """The Rust engine underneath."""
+        return self._parallel.core
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        observations, infos = self._parallel.reset(seed=seed, options=options)
+        self.agents = self._parallel.agents[:]
+        self._observations = observations
+        self.infos = infos
+        self.rewards = dict.fromkeys(self.agents, 0.0)
+        self._cumulative_rewards = dict.fromkeys(self.agents, 0.0)
+        self.terminations = dict.fromkeys(self.agents, False)
+        self.truncations = dict.fromkeys(self.agents, False)
+        self._actions: dict[str, int] = {}
+        self._to_act = [a for a in self.agents if infos[a]["acts"]]
+        self.agent_selection = self._to_act[0]
+
+    def observe(self, agent: str):
+        return self._observations[agent]
+
+    def step(self, action):
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            self._was_dead_step(action)
+            return
+        if action is None:
+            raise ValueError(f"{agent} acts now; give it an action (None is only for an agent whose episode is over)")
+        try:
+            action = operator.index(action)
+        except TypeError:
+            raise ValueError(f"{agent}: action {action!r} is not an integer") from None
+        self._parallel.core.check_action(self._parallel._ids[agent], action)
+        self._cumulative_rewards[agent] = 0.0
+        self._actions[agent] = action
+        self._to_act.pop(0)
+        if self._to_act:
+            self.agent_selection = self._to_act[0]
+            self._clear_rewards()
+            return
+        observations, rewards, terminations, truncations, infos = self._parallel.step(self._actions)
+        self._actions = {}
+        self._observations = observations
+        self.rewards = {a: rewards[a] for a in self.agents}
+        self.terminations = {a: terminations[a] for a in self.agents}
+        self.truncations = {a: truncations[a] for a in self.agents}
+        self.infos = {a: infos[a] for a in self.agents}
+        if any(self.truncations.values()):
+            self._to_act = []
+            self.agent_selection = self.agents[0]
+        else:
+            self._to_act = [a for a in self.agents if infos[a]["acts"]]
+            self.agent_selection = self._to_act[0]
+        self._accumulate_rewards()
+
+    def close(self):
+        pass
+
+    def render(self):
+        return None
+
+
+def parallel_env(**config: Any) -> PerpetuaParallelEnv:
+    """The parallel form: ``perpetua.parallel_env(duration_s=60.0)``."""
+    return PerpetuaParallelEnv(**config)
+
+
+def env(**config: Any) -> PerpetuaAECEnv:
+    """The AEC form: ``perpetua.env(duration_s=60.0)``."""
+    return PerpetuaAECEnv(**config)

@@ -1,0 +1,715 @@
+//! `perpetua._core`: the in-process engine with its decisions taken from
+//! Python (the PettingZoo environment of `python/perpetua`), the built-in
+//! agents for Python to drive, and the Rust experiment's episodes to
+//! compare them with. The semantics are SPEC's section "The Python
+//! environment"; this module only converts between Python and the core.
+
+use std::path::PathBuf;
+
+use perpetua_agent::{Algorithm, Controller, Telemetry};
+use perpetua_engine::config::Config;
+use perpetua_engine::episode::{EpisodeResult, NoObserver};
+use perpetua_engine::seeds::{splitmix64, stream_seed_labelled, Component};
+use perpetua_engine::{episode_specs, run_episodes, Engine};
+use perpetua_world::{Cell, Direction, Move, OtherUav, StateSpace, TimeReward, UavState};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A way-point as Python sees it: `(ix, iy, iz)`.
+type PyCell = (i32, i32, i32);
+
+/// Another UAV as the planner knows it: id, way-point, move target.
+type PyOther = (usize, PyCell, Option<PyCell>);
+
+/// One UAV's part of a step: observation fields, state index, action
+/// mask, tau, others.
+type UavView = (Vec<i64>, u64, Vec<i8>, f64, Vec<PyOther>);
+
+fn py_cell(c: Cell) -> PyCell {
+    (c.ix, c.iy, c.iz)
+}
+
+/// A time reward's code in the observation: 0 recently popped, 1 popped
+/// a while ago, 2 available (the thesis's values 0, 2, 3 in order).
+fn time_code(t: TimeReward) -> i64 {
+    match t {
+        TimeReward::RecentlyPopped => 0,
+        TimeReward::PoppedAWhileAgo => 1,
+        TimeReward::Available => 2,
+    }
+}
+
+fn time_reward(code: i64) -> Option<TimeReward> {
+    match code {
+        0 => Some(TimeReward::RecentlyPopped),
+        1 => Some(TimeReward::PoppedAWhileAgo),
+        2 => Some(TimeReward::Available),
+        _ => None,
+    }
+}
+
+/// The observation's fields: way-point, one time reward per bubble, the
+/// direction of the adjacent other UAV.
+fn fields(s: &UavState) -> Vec<i64> {
+    let mut f = vec![i64::from(s.waypoint.ix), i64::from(s.waypoint.iy), i64::from(s.waypoint.iz)];
+    f.extend(s.time_rewards.iter().map(|&t| time_code(t)));
+    f.push(i64::from(s.direction.value()));
+    f
+}
+
+fn state_of_fields(f: &[i64], bubbles: usize) -> PyResult<UavState> {
+    let bad = || {
+        PyValueError::new_err(format!(
+            "an observation is {} integers (way-point ix iy iz, {bubbles} time rewards 0-2, direction 0-4); got {f:?}",
+            bubbles + 4
+        ))
+    };
+    if f.len() != bubbles + 4 {
+        return Err(bad());
+    }
+    let index = |v: i64| i32::try_from(v).map_err(|_| bad());
+    let time_rewards =
+        f[3..3 + bubbles].iter().map(|&c| time_reward(c).ok_or_else(bad)).collect::<PyResult<_>>()?;
+    let direction = u8::try_from(f[3 + bubbles]).ok().and_then(Direction::from_value).ok_or_else(bad)?;
+    Ok(UavState { waypoint: Cell::new(index(f[0])?, index(f[1])?, index(f[2])?), time_rewards, direction })
+}
+
+fn moves_text(moves: impl Iterator<Item = Move>) -> String {
+    moves.map(|m| format!("{} ({})", m.index(), m.name())).collect::<Vec<_>>().join(", ")
+}
+
+/// A Python value as TOML, for a configuration key.
+fn toml_value(v: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
+    if let Ok(b) = v.cast::<PyBool>() {
+        return Ok(toml::Value::Boolean(b.is_true()));
+    }
+    if v.is_instance_of::<PyInt>() {
+        return Ok(toml::Value::Integer(
+            v.extract::<i64>()
+                .map_err(|_| PyValueError::new_err(format!("{key}: {v} does not fit a 64-bit integer")))?,
+        ));
+    }
+    if let Ok(f) = v.cast::<PyFloat>() {
+        return Ok(toml::Value::Float(f.value()));
+    }
+    if let Ok(s) = v.cast::<PyString>() {
+        return Ok(toml::Value::String(s.to_str()?.to_owned()));
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        return Ok(toml::Value::Table(toml_table(d, key)?));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let items = v.try_iter()?.enumerate().map(|(i, item)| toml_value(&item?, &format!("{key}[{i}]")));
+        return Ok(toml::Value::Array(items.collect::<PyResult<_>>()?));
+    }
+    // numpy scalars and other numbers
+    if let Ok(i) = v.extract::<i64>() {
+        return Ok(toml::Value::Integer(i));
+    }
+    if let Ok(f) = v.extract::<f64>() {
+        return Ok(toml::Value::Float(f));
+    }
+    Err(PyValueError::new_err(format!(
+        "{key}: a {} is not a configuration value; give a bool, int, float, str, list or dict",
+        v.get_type().name()?
+    )))
+}
+
+fn toml_table(d: &Bound<'_, PyDict>, prefix: &str) -> PyResult<toml::Table> {
+    let mut table = toml::Table::new();
+    for (k, v) in d.iter() {
+        let k: String = k.extract().map_err(|_| {
+            PyValueError::new_err(format!("{prefix}: configuration keys are strings, got {k}"))
+        })?;
+        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        table.insert(k, toml_value(&v, &key)?);
+    }
+    Ok(table)
+}
+
+fn load_config(
+    world_file: Option<PathBuf>,
+    config: Option<&Bound<'_, PyDict>>,
+    set: Option<Vec<String>>,
+) -> PyResult<Config> {
+    let layer = config.map(|d| toml_table(d, "")).transpose()?.unwrap_or_default();
+    Config::load_layers(world_file.as_deref(), layer, &set.unwrap_or_default())
+        .map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// One episode of the environment.
+struct Episode {
+    engine: Engine,
+    seed: u64,
+    starts: Vec<Cell>,
+    /// The UAVs whose decisions are awaited, in id order.
+    acting: Vec<usize>,
+    /// Bubbles credited to each UAV by the end of the last step.
+    pops: Vec<u32>,
+    /// Credited in the last step, as the step's rewards give them.
+    rewards: Vec<u32>,
+    /// Credited before the UAV's first decision: held for the step after
+    /// it, so that every reward follows an action (the thesis's server
+    /// counts them in the first move's reward).
+    held: Vec<u32>,
+    /// Simulated time of each UAV's last decision.
+    last_decision: Vec<Option<f64>>,
+}
+
+/// The engine with its decisions taken from outside (SPEC, "The Python
+/// environment").
+#[pyclass(module = "perpetua._core")]
+struct Core {
+    config: Config,
+    space: StateSpace,
+    seed_label: String,
+    next_seed: u64,
+    episode: Option<Episode>,
+}
+
+impl Core {
+    fn episode(&self) -> PyResult<&Episode> {
+        self.episode.as_ref().ok_or_else(|| PyRuntimeError::new_err("call reset() before anything else"))
+    }
+
+    fn uav(&self, uav: usize) -> PyResult<()> {
+        let n = self.config.experiment.uavs;
+        if uav < n {
+            Ok(())
+        } else {
+            Err(PyValueError::new_err(format!(
+                "there is no uav_{uav}; the agents are uav_0 to uav_{}",
+                n - 1
+            )))
+        }
+    }
+
+    fn starts(&self, starts: Vec<Vec<i64>>) -> PyResult<Vec<Cell>> {
+        let n = self.config.experiment.uavs;
+        let grid = &self.config.world.grid;
+        if starts.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "options['starts'] has {} way-points; it needs one per UAV ({n})",
+                starts.len()
+            )));
+        }
+        let mut cells: Vec<Cell> = Vec::with_capacity(n);
+        for (u, s) in starts.iter().enumerate() {
+            let cell = match s[..] {
+                [x, y, z] => {
+                    let i = |v: i64| i32::try_from(v).unwrap_or(i32::MAX);
+                    Some(Cell::new(i(x), i(y), i(z))).filter(|&c| grid.contains(c))
+                }
+                _ => None,
+            };
+            let [nx, ny, nz] = grid.size;
+            let c = cell.ok_or_else(|| {
+                PyValueError::new_err(format!(
+                    "options['starts'][{u}] = {s:?} is not a way-point; give [ix, iy, iz] with 0 <= ix < {nx}, 0 <= iy < {ny}, 0 <= iz < {nz}"
+                ))
+            })?;
+            if cells.contains(&c) {
+                return Err(PyValueError::new_err(format!(
+                    "options['starts'][{u}] = {s:?} is taken by an earlier UAV; starts must be distinct"
+                )));
+            }
+            cells.push(c);
+        }
+        Ok(cells)
+    }
+}
+
+#[pymethods]
+impl Core {
+    #[new]
+    #[pyo3(signature = (world_file=None, config=None, set=None, seed_label="external".to_owned()))]
+    fn new(
+        world_file: Option<PathBuf>,
+        config: Option<&Bound<'_, PyDict>>,
+        set: Option<Vec<String>>,
+        seed_label: String,
+    ) -> PyResult<Self> {
+        let config = load_config(world_file, config, set)?;
+        let space = StateSpace::new(&config.world.grid, config.world.bubbles.len()).expect("checked");
+        Ok(Self { next_seed: config.seed, config, space, seed_label, episode: None })
+    }
+
+    /// UAVs (agents).
+    #[getter]
+    fn uavs(&self) -> usize {
+        self.config.experiment.uavs
+    }
+
+    /// Way-points along x, y and z.
+    #[getter]
+    fn grid_size(&self) -> (u32, u32, u32) {
+        let [x, y, z] = self.config.world.grid.size;
+        (x, y, z)
+    }
+
+    /// Bubble names, in state order.
+    #[getter]
+    fn bubbles(&self) -> Vec<String> {
+        self.config.world.bubbles.iter().map(|b| b.name.clone()).collect()
+    }
+
+    /// Number of states (the dense index runs below it).
+    #[getter]
+    fn state_count(&self) -> u64 {
+        self.space.size()
+    }
+
+    /// The moves, in action order.
+    #[getter]
+    fn moves(&self) -> Vec<&'static str> {
+        Move::ALL.iter().map(|m| m.name()).collect()
+    }
+
+    /// Episode length, simulated seconds.
+    #[getter]
+    fn duration_s(&self) -> f64 {
+        self.config.duration_s
+    }
+
+    /// The configuration's seed: the first reset's without one.
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.config.seed
+    }
+
+    /// The name hashed into the seeds in place of an algorithm's.
+    #[getter]
+    fn seed_label(&self) -> &str {
+        &self.seed_label
+    }
+
+    /// The experiment's start sets, as way-points.
+    #[getter]
+    fn start_sets(&self) -> Vec<Vec<PyCell>> {
+        self.config.start_sets().into_iter().map(|s| s.into_iter().map(py_cell).collect()).collect()
+    }
+
+    /// The configuration in force, as a world file would give it.
+    fn config_toml(&self) -> PyResult<String> {
+        toml::to_string(&self.config).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// Starts an episode seeded with `seed` (else the next of the seeds
+    /// that follow the last one given, the configuration's first), from
+    /// `starts` (else a start set of the configuration drawn with the
+    /// seed), and runs it to the first decision. Returns the seed.
+    #[pyo3(signature = (seed=None, starts=None))]
+    fn reset(&mut self, seed: Option<u64>, starts: Option<Vec<Vec<i64>>>) -> PyResult<u64> {
+        let seed = seed.unwrap_or(self.next_seed);
+        self.next_seed = splitmix64(seed);
+        let starts = match starts {
+            Some(s) => self.starts(s)?,
+            None => {
+                let mut sets = self.config.start_sets();
+                let mut draw = ChaCha8Rng::seed_from_u64(splitmix64(seed ^ 0x3_0000_0000));
+                let i = draw.random_range(0..sets.len());
+                sets.swap_remove(i)
+            }
+        };
+        let n = starts.len();
+        let mut engine = Engine::external(&self.config, starts.clone(), &self.seed_label);
+        let acting = engine.advance(&mut NoObserver);
+        self.episode = Some(Episode {
+            engine,
+            seed,
+            starts,
+            acting,
+            pops: vec![0; n],
+            rewards: vec![0; n],
+            held: vec![0; n],
+            last_decision: vec![None; n],
+        });
+        Ok(seed)
+    }
+
+    /// Checks `action` for `uav`: an error names the agent and its legal
+    /// moves. Fine for an agent that does not act (its action is ignored).
+    fn check_action(&self, uav: usize, action: i64) -> PyResult<()> {
+        self.uav(uav)?;
+        let e = self.episode()?;
+        let Some(request) = e.engine.controller_protocol(uav).decision_request() else { return Ok(()) };
+        let from = request.state.waypoint;
+        let legal = || moves_text(e.engine.controller_protocol(uav).legal_moves(from));
+        let mv = usize::try_from(action).ok().and_then(|a| Move::ALL.get(a)).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "uav_{uav}: action {action} is outside the action space Discrete(6) ({}); legal moves at way-point ({} {} {}): {}",
+                moves_text(Move::ALL.into_iter()),
+                from.ix,
+                from.iy,
+                from.iz,
+                legal()
+            ))
+        })?;
+        if e.engine.controller_protocol(uav).legal_moves(from).any(|m| m == *mv) {
+            Ok(())
+        } else {
+            Err(PyValueError::new_err(format!(
+                "uav_{uav}: action {action} ({}) leaves the grid from way-point ({} {} {}); the action mask allows {}",
+                mv.name(),
+                from.ix,
+                from.iy,
+                from.iz,
+                legal()
+            )))
+        }
+    }
+
+    /// One step: `actions` maps UAV ids to actions; every acting UAV needs
+    /// one, the others' are ignored. Runs until a decision is awaited or
+    /// the episode ends.
+    fn step(&mut self, actions: Vec<(usize, i64)>) -> PyResult<()> {
+        let e = self.episode()?;
+        if e.engine.finished() {
+            return Err(PyRuntimeError::new_err(format!(
+                "the episode ended at t = {} s (truncated); call reset()",
+                e.engine.time()
+            )));
+        }
+        for &(u, a) in &actions {
+            self.check_action(u, a)?;
+        }
+        for &u in &e.acting {
+            if !actions.iter().any(|&(v, _)| v == u) {
+                let r = e.engine.controller_protocol(u).decision_request().expect("acting");
+                let from = r.state.waypoint;
+                return Err(PyValueError::new_err(format!(
+                    "uav_{u} acts this step and has no action; legal moves at way-point ({} {} {}): {}",
+                    from.ix,
+                    from.iy,
+                    from.iz,
+                    moves_text(e.engine.controller_protocol(u).legal_moves(from))
+                )));
+            }
+        }
+        let e = self.episode.as_mut().expect("checked");
+        for (u, a) in actions {
+            if let Some(r) = e.engine.controller_protocol(u).decision_request() {
+                e.last_decision[u] = Some(r.t);
+                let mv = Move::ALL[usize::try_from(a).expect("checked")];
+                e.engine.decide(u, mv).map_err(PyValueError::new_err)?;
+            }
+        }
+        e.acting = e.engine.advance(&mut NoObserver);
+        let pops = e.engine.server().core().pops();
+        for (u, r) in e.rewards.iter_mut().enumerate() {
+            let credited = pops[u] - e.pops[u];
+            if e.last_decision[u].is_some() {
+                *r = credited + std::mem::take(&mut e.held[u]);
+            } else {
+                *r = 0;
+                e.held[u] += credited;
+            }
+        }
+        e.pops.copy_from_slice(pops);
+        Ok(())
+    }
+
+    /// The UAVs whose decisions are awaited, in id order.
+    fn acting(&self) -> PyResult<Vec<usize>> {
+        Ok(self.episode()?.acting.clone())
+    }
+
+    /// Simulated time, s.
+    fn time(&self) -> PyResult<f64> {
+        Ok(self.episode()?.engine.time())
+    }
+
+    /// Whether the episode has run its duration.
+    fn finished(&self) -> PyResult<bool> {
+        Ok(self.episode()?.engine.finished())
+    }
+
+    /// Bubbles credited to each UAV in the last step; those credited
+    /// before a UAV's first decision (at t = 0) come in the step after it.
+    fn rewards(&self) -> PyResult<Vec<u32>> {
+        Ok(self.episode()?.rewards.clone())
+    }
+
+    /// Bubbles credited to each UAV so far.
+    fn pops(&self) -> PyResult<Vec<u32>> {
+        Ok(self.episode()?.engine.server().core().pops().to_vec())
+    }
+
+    /// Collision events so far.
+    fn collisions(&self) -> PyResult<u64> {
+        let c = self.episode()?.engine.server().core().world().uav_collisions();
+        Ok(c.iter().map(|&c| u64::from(c)).sum::<u64>() / 2)
+    }
+
+    /// Simulated time since `uav`'s last decision (since t = 0 before its
+    /// first).
+    fn tau(&self, uav: usize) -> PyResult<f64> {
+        self.uav(uav)?;
+        let e = self.episode()?;
+        Ok(e.engine.time() - e.last_decision[uav].unwrap_or(0.0))
+    }
+
+    /// `uav`'s observation: the state's fields, its dense index and the
+    /// action mask (the moves that stay on the grid). For an acting UAV,
+    /// the state its decision is made in; for the others, their latest.
+    fn observe(&self, uav: usize) -> PyResult<(Vec<i64>, u64, Vec<i8>)> {
+        self.uav(uav)?;
+        let e = self.episode()?;
+        let protocol = e.engine.controller_protocol(uav);
+        let (state, index) = match protocol.decision_request() {
+            Some(r) => (r.state.clone(), r.state_index),
+            None => {
+                let update =
+                    e.engine.server().state_update(uav).expect("every UAV's state is published at t = 0");
+                (self.space.state(update.state_index), update.state_index)
+            }
+        };
+        let mut mask = vec![0i8; Move::ALL.len()];
+        for m in protocol.legal_moves(state.waypoint) {
+            mask[m.index()] = 1;
+        }
+        Ok((fields(&state), index, mask))
+    }
+
+    /// Everything a step returns, in one call: (time, finished, acting
+    /// UAVs, rewards, and per UAV its observation's fields, state index
+    /// and action mask, its tau and its others).
+    #[allow(clippy::type_complexity)]
+    fn view(&self) -> PyResult<(f64, bool, Vec<usize>, Vec<u32>, Vec<UavView>)> {
+        let e = self.episode()?;
+        let uavs = (0..self.config.experiment.uavs)
+            .map(|u| {
+                let (fields, index, mask) = self.observe(u)?;
+                Ok((fields, index, mask, self.tau(u)?, self.others(u)?))
+            })
+            .collect::<PyResult<_>>()?;
+        Ok((e.engine.time(), e.engine.finished(), e.acting.clone(), e.rewards.clone(), uavs))
+    }
+
+    /// What `uav`'s planner knows of every other UAV: (id, way-point,
+    /// move target or None).
+    fn others(&self, uav: usize) -> PyResult<Vec<PyOther>> {
+        self.uav(uav)?;
+        let e = self.episode()?;
+        let others = match e.engine.controller_protocol(uav).decision_request() {
+            Some(r) => r.others.clone(),
+            None => e.engine.server().core().others(uav, e.engine.physics().positions()),
+        };
+        Ok(others.iter().map(|o| (o.uav, py_cell(o.waypoint), o.target.map(py_cell))).collect())
+    }
+
+    /// The episode's seed.
+    fn episode_seed(&self) -> PyResult<u64> {
+        Ok(self.episode()?.seed)
+    }
+
+    /// The episode's start way-points.
+    fn episode_starts(&self) -> PyResult<Vec<PyCell>> {
+        Ok(self.episode()?.starts.iter().map(|&c| py_cell(c)).collect())
+    }
+
+    /// The seed of `uav`'s agent stream in this episode, derived as the
+    /// experiment derives it (with the seed label for the algorithm).
+    fn agent_seed(&self, uav: usize) -> PyResult<u64> {
+        self.uav(uav)?;
+        let e = self.episode()?;
+        let grid = &self.config.world.grid;
+        Ok(stream_seed_labelled(e.seed, &self.seed_label, grid, &e.starts, Component::Agent(uav)))
+    }
+}
+
+/// A built-in agent (Algorithm 1 or 2, or a baseline) for Python to drive
+/// through the environment.
+#[pyclass(module = "perpetua._core")]
+struct BuiltInAgent {
+    controller: Controller,
+    bubbles: usize,
+}
+
+fn algorithm(name: &str) -> PyResult<Algorithm> {
+    Algorithm::from_name(name).map_err(PyValueError::new_err)
+}
+
+#[pymethods]
+impl BuiltInAgent {
+    /// `algorithm`'s agent for `uav` in `core`'s episode, seeded as the
+    /// experiment seeds it.
+    #[new]
+    fn new(core: &Core, uav: usize, algorithm_name: &str) -> PyResult<Self> {
+        let seed = core.agent_seed(uav)?;
+        let c = &core.config;
+        Ok(Self {
+            controller: Controller::new(uav, algorithm(algorithm_name)?, c.agent, &c.world, seed),
+            bubbles: c.world.bubbles.len(),
+        })
+    }
+
+    /// Decides the move (its action index) in the observed state at
+    /// simulated time `t`, knowing `others` (the info's).
+    fn decide(
+        &mut self,
+        observation: Vec<i64>,
+        t: f64,
+        others: Vec<(usize, PyCell, Option<PyCell>)>,
+    ) -> PyResult<usize> {
+        let state = state_of_fields(&observation, self.bubbles)?;
+        let cell = |c: PyCell| Cell::new(c.0, c.1, c.2);
+        let others: Vec<OtherUav> = others
+            .into_iter()
+            .map(|(uav, w, t)| OtherUav { uav, waypoint: cell(w), target: t.map(cell) })
+            .collect();
+        Ok(self.controller.decide(t, &state, &others).mv.index())
+    }
+
+    /// Learns from the last decision's move: the bubbles credited since
+    /// and the state reached. Returns the new Q(s, a), or None when no
+    /// decision awaited its result.
+    fn learn(&mut self, reward: u32, observation: Vec<i64>) -> PyResult<Option<f64>> {
+        let reached = state_of_fields(&observation, self.bubbles)?;
+        Ok(self.controller.learn(reward, &reached))
+    }
+
+    /// Whether a decision awaits its move's result.
+    #[getter]
+    fn awaiting_result(&self) -> bool {
+        self.controller.awaiting_result()
+    }
+
+    /// The learning telemetry (SPEC section 6).
+    fn telemetry<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        telemetry_dict(py, self.controller.telemetry())
+    }
+
+    /// The state dictionary: dense state index -> q per action (None for
+    /// moves off the pruned list).
+    fn q_table(&self) -> Vec<(u64, Vec<Option<f64>>)> {
+        let mut t: Vec<(u64, Vec<Option<f64>>)> = self
+            .controller
+            .dictionary()
+            .entries()
+            .map(|(i, v)| (i, Move::ALL.iter().map(|&m| v.q(m)).collect()))
+            .collect();
+        t.sort_by_key(|e| e.0);
+        t
+    }
+}
+
+fn telemetry_dict<'py>(py: Python<'py>, t: &Telemetry) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("cumulative_reward", t.cumulative_reward)?;
+    d.set_item("rewards", t.rewards)?;
+    d.set_item("states_visited", t.states_visited)?;
+    d.set_item("decisions", t.decisions)?;
+    d.set_item("moves_finished", t.moves_finished)?;
+    d.set_item("eps", t.eps)?;
+    let s = PyDict::new(py);
+    s.set_item("random", t.sources.random)?;
+    s.set_item("optimal", t.sources.optimal)?;
+    s.set_item("planner", t.sources.planner)?;
+    s.set_item("no_plan", t.sources.no_plan)?;
+    d.set_item("sources", s)?;
+    Ok(d)
+}
+
+fn episode_dict<'py>(py: Python<'py>, r: &EpisodeResult) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("algorithm", r.spec.algorithm.name())?;
+    d.set_item("starts", r.spec.starts.iter().map(|&c| py_cell(c)).collect::<Vec<_>>())?;
+    let last = r.last();
+    d.set_item("t", last.t)?;
+    d.set_item("collisions", last.collisions)?;
+    d.set_item("off_target_pops", r.off_target_pops)?;
+    d.set_item("failed_moves", r.failed_moves)?;
+    let uavs = PyList::empty(py);
+    for u in &last.uavs {
+        let e = PyDict::new(py);
+        e.set_item("cumulative_reward", u.cumulative_reward)?;
+        e.set_item("pops", u.pops)?;
+        e.set_item("states_visited", u.states_visited)?;
+        e.set_item("decisions", u.decisions)?;
+        e.set_item("eps", u.eps)?;
+        let s = PyDict::new(py);
+        s.set_item("random", u.sources.random)?;
+        s.set_item("optimal", u.sources.optimal)?;
+        s.set_item("planner", u.sources.planner)?;
+        s.set_item("no_plan", u.sources.no_plan)?;
+        e.set_item("sources", s)?;
+        uavs.append(e)?;
+    }
+    d.set_item("uavs", uavs)?;
+    Ok(d)
+}
+
+/// The Rust experiment's episodes (what `perpetua` runs and writes to
+/// episodes.csv) for the configuration: every algorithm over every start
+/// set, each episode's final metrics.
+#[pyfunction]
+#[pyo3(signature = (world_file=None, config=None, set=None, threads=0))]
+fn experiment<'py>(
+    py: Python<'py>,
+    world_file: Option<PathBuf>,
+    config: Option<&Bound<'py, PyDict>>,
+    set: Option<Vec<String>>,
+    threads: usize,
+) -> PyResult<Bound<'py, PyList>> {
+    let config = load_config(world_file, config, set)?;
+    let specs = episode_specs(&config);
+    let results = py.detach(|| run_episodes(&config, &specs, threads, &|_| {}));
+    let list = PyList::empty(py);
+    for r in &results {
+        list.append(episode_dict(py, r)?)?;
+    }
+    Ok(list)
+}
+
+/// Two samples of a metric compared as the experiment compares two
+/// algorithms (SPEC section 5): means, sample sds and the two-sided
+/// p-values of Welch's t, Mann-Whitney U and Brown-Forsythe.
+#[pyfunction]
+fn compare<'py>(py: Python<'py>, a: Vec<f64>, b: Vec<f64>) -> PyResult<Bound<'py, PyDict>> {
+    use perpetua_engine::stats::{brown_forsythe_test, mann_whitney_u_test, welch_t_test, Summary};
+    if a.len() < 2 || b.len() < 2 {
+        return Err(PyValueError::new_err(format!(
+            "each sample needs at least 2 values (episodes); got {} and {}",
+            a.len(),
+            b.len()
+        )));
+    }
+    let (sa, sb) = (Summary::of(&a), Summary::of(&b));
+    let d = PyDict::new(py);
+    d.set_item("n_a", sa.n)?;
+    d.set_item("n_b", sb.n)?;
+    d.set_item("mean_a", sa.mean)?;
+    d.set_item("mean_b", sb.mean)?;
+    d.set_item("sd_a", sa.sd)?;
+    d.set_item("sd_b", sb.sd)?;
+    d.set_item("welch_p", welch_t_test(&a, &b))?;
+    d.set_item("mann_whitney_p", mann_whitney_u_test(&a, &b))?;
+    d.set_item("brown_forsythe_p", brown_forsythe_test(&[&a, &b]))?;
+    Ok(d)
+}
+
+/// Checks a configuration as the command line does: the error names the
+/// key and what is allowed.
+#[pyfunction]
+#[pyo3(signature = (world_file=None, config=None, set=None))]
+fn check_config(
+    world_file: Option<PathBuf>,
+    config: Option<&Bound<'_, PyDict>>,
+    set: Option<Vec<String>>,
+) -> PyResult<()> {
+    load_config(world_file, config, set).map(|_| ())
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Core>()?;
+    m.add_class::<BuiltInAgent>()?;
+    m.add_function(wrap_pyfunction!(experiment, m)?)?;
+    m.add_function(wrap_pyfunction!(check_config, m)?)?;
+    m.add_function(wrap_pyfunction!(compare, m)?)?;
+    Ok(())
+}
