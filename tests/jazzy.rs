@@ -1,0 +1,276 @@
+//! ROS 2 Jazzy's own rclpy on rmw_fastrtps_cpp (the PyPI wheels, with
+//! perpetua_msgs built by colcon; tests/run.sh installs both) against the
+//! graph, on loopback: each test does what one `ros2` command of the README
+//! does (ros2cli is rclpy underneath) through tests/python/rclpy_peer.py.
+
+mod common;
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use common::*;
+use serde_json::Value;
+
+/// Runs the rclpy peer in `mode` on `domain` with rmw_fastrtps_cpp on
+/// loopback only; its JSON.
+fn rclpy(domain: u16, mode: &str, seconds: u32, arg: &str) -> Value {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let var = |name: &str, default: &str| {
+        std::env::var(name).map(PathBuf::from).unwrap_or_else(|_| root.join(default))
+    };
+    let python = var("PERPETUA_JAZZY_PYTHON", ".venv-jazzy/bin/python");
+    let msgs = var("PERPETUA_JAZZY_MSGS", "target/jazzy/install/perpetua_msgs");
+    assert!(
+        python.exists() && msgs.exists(),
+        "{} or {} is missing: run `bash tests/run.sh`, which installs ROS 2 Jazzy and builds msgs/ with colcon",
+        python.display(),
+        msgs.display()
+    );
+    let venv = python.parent().unwrap().parent().unwrap();
+    let out = Command::new(&python)
+        .arg(root.join("tests/python/rclpy_peer.py"))
+        .args([mode, &seconds.to_string(), arg])
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("FASTRTPS_DEFAULT_PROFILES_FILE", root.join("tests/python/fastdds_loopback.xml"))
+        .env("AMENT_PREFIX_PATH", format!("{}:{}", venv.display(), msgs.display()))
+        .env("PYTHONPATH", msgs.join("lib/python3.11/site-packages"))
+        .env("LD_LIBRARY_PATH", format!("{}:{}", msgs.join("lib").display(), venv.join("lib").display()))
+        .output()
+        .expect("the Jazzy venv's python runs");
+    assert!(out.status.success(), "rclpy peer {mode}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!("rclpy peer {mode} printed no JSON ({e}): {}", String::from_utf8_lossy(&out.stdout))
+    })
+}
+
+/// The README's table: every topic, its type and its QoS (depth,
+/// transient-local), as `ros2 topic echo` needs them.
+const TOPICS: [(&str, &str, u32, bool); 18] = [
+    ("/clock", "rosgraph_msgs/msg/Clock", 10, false),
+    ("/uav_0/pose", "geometry_msgs/msg/PoseStamped", 10, false),
+    ("/uav_1/pose", "geometry_msgs/msg/PoseStamped", 10, false),
+    ("/uav_0/setpoint", "geometry_msgs/msg/PointStamped", 1, true),
+    ("/uav_1/setpoint", "geometry_msgs/msg/PointStamped", 1, true),
+    ("/uav_0", "perpetua_msgs/msg/UavState", 1, true),
+    ("/uav_1", "perpetua_msgs/msg/UavState", 1, true),
+    ("/uav0_reward_collected", "perpetua_msgs/msg/RewardCollected", 1000, true),
+    ("/uav1_reward_collected", "perpetua_msgs/msg/RewardCollected", 1000, true),
+    ("/bubbles", "perpetua_msgs/msg/Bubbles", 1, true),
+    ("/markers", "visualization_msgs/msg/MarkerArray", 1, true),
+    ("/uav_0/telemetry", "perpetua_msgs/msg/LearningTelemetry", 1000, true),
+    ("/uav_1/telemetry", "perpetua_msgs/msg/LearningTelemetry", 1000, true),
+    ("/tick_ack", "rosgraph_msgs/msg/Clock", 10, false),
+    ("/uav_0/move/_action/status", "action_msgs/msg/GoalStatusArray", 1, true),
+    ("/uav_0/move/_action/feedback", "perpetua_msgs/action/Move_FeedbackMessage", 10, false),
+    ("/uav_1/move/_action/status", "action_msgs/msg/GoalStatusArray", 1, true),
+    ("/uav_1/move/_action/feedback", "perpetua_msgs/action/Move_FeedbackMessage", 10, false),
+];
+
+/// Who publishes what (README's table).
+fn publishers_of(node: &str) -> Vec<&'static str> {
+    match node {
+        "physics" => ["/clock", "/uav_0/pose", "/uav_1/pose"].to_vec(),
+        "action_server" => {
+            let mut v: Vec<&str> = ["/uav_0/setpoint", "/uav_1/setpoint", "/uav_0", "/uav_1"].to_vec();
+            v.extend([
+                "/uav0_reward_collected",
+                "/uav1_reward_collected",
+                "/bubbles",
+                "/markers",
+                "/tick_ack",
+            ]);
+            v.extend(TOPICS.iter().filter(|t| t.0.contains("/move/_action/")).map(|t| t.0));
+            v
+        }
+        "uav_controller_0" => vec!["/uav_0/telemetry"],
+        "uav_controller_1" => vec!["/uav_1/telemetry"],
+        other => panic!("no node {other} in the README's table"),
+    }
+}
+
+const NODES: [&str; 4] = ["physics", "action_server", "uav_controller_0", "uav_controller_1"];
+
+fn type_of(topic: &str) -> &'static str {
+    TOPICS.iter().find(|t| t.0 == topic).map(|t| t.1).unwrap()
+}
+
+#[test]
+fn ros2_node_list_node_info_and_topic_list_t_see_the_graph_of_the_readme() {
+    let domain = domain(0);
+    let _launch = start(domain, &["launch", "--duration", "3000", "--lockstep", "--no-record"]);
+    let expected: serde_json::Map<String, Value> =
+        NODES.iter().map(|n| (n.to_string(), Value::from(publishers_of(n)))).collect();
+    let got = rclpy(domain, "graph", 30, &Value::Object(expected).to_string());
+    let nodes = got["nodes"].as_object().unwrap();
+    for node in NODES {
+        let info = &nodes.get(node).unwrap_or_else(|| panic!("ros2 node list lacks /{node}: {nodes:?}"));
+        for topic in publishers_of(node) {
+            let types = &info["publishers"][topic];
+            assert_eq!(types, &Value::from(vec![type_of(topic)]), "ros2 node info /{node}: {topic}: {info}");
+        }
+        // every node has its parameter services and /rosout
+        assert!(info["services"].get(format!("/{node}/get_parameters")).is_some(), "{node}: {info}");
+        assert_eq!(info["publishers"]["/rosout"], Value::from(vec!["rcl_interfaces/msg/Log"]), "{node}");
+    }
+    let server = &nodes["action_server"];
+    for (service, ty) in
+        [("/add_model", "perpetua_msgs/srv/AddModel"), ("/delete_model", "perpetua_msgs/srv/DeleteModel")]
+    {
+        assert_eq!(
+            server["services"][service],
+            Value::from(vec![ty]),
+            "ros2 node info /action_server: {server}"
+        );
+    }
+    for uav in 0..2 {
+        let action = format!("/uav_{uav}/move");
+        assert_eq!(
+            server["action_servers"][&action],
+            Value::from(vec!["perpetua_msgs/action/Move"]),
+            "ros2 action list: {server}"
+        );
+    }
+    // ros2 topic list -t: every topic of the README with its type
+    let topics = &got["topics"];
+    for (topic, ty, _, _) in TOPICS {
+        let types = topics[topic].as_array().unwrap_or_else(|| panic!("ros2 topic list lacks {topic}"));
+        assert!(types.contains(&Value::from(ty)), "ros2 topic list -t: {topic}: {types:?}");
+    }
+}
+
+#[test]
+fn ros2_topic_echo_decodes_every_topic_with_its_documented_qos() {
+    let domain = domain(1);
+    let _launch = start(domain, &["launch", "--duration", "3000", "--lockstep", "--no-record"]);
+    let topics: Vec<Value> = TOPICS
+        .iter()
+        .map(|(name, ty, depth, latched)| {
+            serde_json::json!({"name": name, "type": ty, "depth": depth, "transient_local": latched})
+        })
+        .collect();
+    let got = rclpy(domain, "echo", 40, &Value::from(topics).to_string());
+    for (topic, ..) in TOPICS {
+        assert!(
+            got.get(topic).is_some(),
+            "ros2 topic echo {topic}: nothing in 40 s; got {:?}",
+            got.as_object().unwrap().keys()
+        );
+    }
+    let state = &got["/uav_1"];
+    assert_eq!(state["uav_id"], 1);
+    assert_eq!(state["time_rewards"].as_array().unwrap().len(), 3);
+    assert!(state["state_index"].as_u64().unwrap() < 1080);
+    assert_eq!(got["/bubbles"]["bubbles"].as_array().unwrap().len(), 3);
+    assert!(
+        got["/uav0_reward_collected"]["total"].as_u64().unwrap() >= 1
+            || got["/uav1_reward_collected"]["total"].as_u64().unwrap() >= 1
+    );
+    assert!(!got["/markers"]["markers"].as_array().unwrap().is_empty());
+}
+
+/// Physics and action server with one UAV at (-2, 1, 3), more than 1 m
+/// from every bubble.
+fn one_uav(domain: u16) -> (Process, Process) {
+    let physics =
+        node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]", "-p", "real_time_factor:=5.0"]);
+    let server = node_process(domain, "action_server", &["-p", "uavs:=1"]);
+    (physics, server)
+}
+
+#[test]
+fn ros2_service_call_add_model_and_delete_model_with_bad_requests() {
+    let domain = domain(2);
+    let _nodes = one_uav(domain);
+    let got = rclpy(domain, "services", 30, "");
+    let calls = got["calls"].as_array().unwrap_or_else(|| panic!("{got}"));
+    let answer = |i: usize| {
+        (
+            calls[i]["response"]["success"].as_bool().unwrap(),
+            calls[i]["response"]["status_message"].as_str().unwrap().to_owned(),
+        )
+    };
+    assert_eq!(answer(0), (true, "deleted 'bubble_1'".into()));
+    assert!(!answer(1).0 && answer(1).1.contains("already popped"), "{:?}", answer(1));
+    assert_eq!(answer(2), (true, "added 'bubble_1'".into()));
+    for i in [3, 4] {
+        assert!(
+            !answer(i).0 && answer(i).1.contains("no bubble named 'no_such_bubble'; ")
+                || answer(i).1.contains("known: bubble_1, bubble_2, bubble_3"),
+            "{:?}",
+            answer(i)
+        );
+    }
+    assert!(
+        !answer(5).0 && answer(5).1.contains("not the registered place of 'bubble_2'"),
+        "{:?}",
+        answer(5)
+    );
+    assert!(!answer(6).0 && answer(6).1.contains("no bubble named ''"), "{:?}", answer(6));
+}
+
+#[test]
+fn ros2_action_send_goal_with_feedback_result_cancel_and_rejection() {
+    let domain = domain(3);
+    let _nodes = one_uav(domain);
+    let got = rclpy(domain, "action", 30, "/uav_0/move");
+    let done = &got["move"];
+    assert_eq!(done["accepted"], true, "{got}");
+    assert_eq!(done["status"], 4, "SUCCEEDED: {done}");
+    assert_eq!(done["result"]["success"], true);
+    assert_eq!(done["result"]["state"]["waypoint"], serde_json::json!({"x": -1.0, "y": 1.0, "z": 3.0}));
+    assert!(done["feedback"].as_u64().unwrap() >= 2, "{done}");
+    assert!(done["first_feedback"]["distance_left"].as_f64().unwrap() > 0.5);
+    let canceled = &got["canceled"];
+    assert_eq!(canceled["cancel"]["return_code"], 0, "ERROR_NONE: {canceled}");
+    assert_eq!(canceled["status"], 5, "CANCELED: {canceled}");
+    assert_eq!(canceled["result"]["success"], false);
+    // move_up from z = 3, the top of the grid
+    assert_eq!(got["rejected"]["accepted"], false, "{got}");
+}
+
+#[test]
+fn ros2_param_list_get_set_and_describe() {
+    let domain = domain(4);
+    let _nodes = one_uav(domain);
+    let got = rclpy(domain, "params", 30, "/physics");
+    let names: Vec<&str> = got["names"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    for n in ["clock_source", "duration_s", "real_time_factor", "starts", "use_sim_time"] {
+        assert!(names.contains(&n), "ros2 param list /physics: {names:?}");
+    }
+    assert_eq!(got["get"][0]["double_value"], 5.0, "ros2 param get: {got}");
+    let set = got["set"].as_array().unwrap();
+    assert_eq!(set[0]["successful"], true, "ros2 param set real_time_factor 3.0: {set:?}");
+    assert_eq!(set[1]["successful"], false);
+    assert_eq!(set[1]["reason"], "parameter 'real_time_factor' is -1; allowed: a finite number, at least 0");
+    assert_eq!(set[2]["successful"], false);
+    assert!(set[2]["reason"].as_str().unwrap().contains("parameter 'duration_s' is read-only"), "{set:?}");
+    assert_eq!(got["after"]["double_value"], 3.0);
+    let rtf = &got["describe"][0];
+    assert_eq!(rtf["name"], "real_time_factor");
+    assert_eq!(rtf["read_only"], false);
+    assert_eq!(rtf["floating_point_range"][0]["from_value"], 0.0, "ros2 param describe: {rtf}");
+    assert_eq!(got["describe"][1]["read_only"], true);
+}
+
+#[test]
+fn a_use_sim_time_node_follows_the_physics_clock() {
+    let domain = domain(5);
+    let _nodes = one_uav(domain);
+    let got = rclpy(domain, "sim_time", 30, "");
+    assert!(got["clocks"].as_u64().unwrap() > 20, "{got}");
+    let (now, latest) = (got["now"].as_f64().unwrap(), got["latest_clock"].as_f64().unwrap());
+    assert!(now > 0.0 && (now - latest).abs() < 0.5, "the node's time {now} s, the last /clock {latest} s");
+}
+
+#[test]
+fn the_physics_follows_a_clock_published_by_rclpy() {
+    let domain = domain(6);
+    let _physics =
+        node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]", "-p", "clock_source:=external"]);
+    let got = rclpy(domain, "clock_source", 30, "");
+    assert_eq!(got["reached"]["1.0"], 1.0, "{got}");
+    assert_eq!(got["reached"]["2.5"], 2.5, "{got}");
+    assert!(got["max_stamp"].as_f64().unwrap() <= 2.5 + 1e-6, "it does not run ahead of the clock: {got}");
+}
