@@ -100,8 +100,20 @@ fn type_of(topic: &str) -> &'static str {
 fn ros2_node_list_node_info_and_topic_list_t_see_the_graph_of_the_readme() {
     let domain = domain(0);
     let _launch = start(domain, &["launch", "--duration", "3000", "--lockstep", "--no-record"]);
-    let expected: serde_json::Map<String, Value> =
-        NODES.iter().map(|n| (n.to_string(), Value::from(publishers_of(n)))).collect();
+    let services_of = |node: &str| -> Vec<String> {
+        let mut v = vec![format!("/{node}/get_parameters")];
+        if node == "action_server" {
+            v.extend(["/add_model", "/delete_model"].map(String::from));
+            v.extend((0..2).map(|u| format!("/uav_{u}/move/_action/send_goal")));
+        }
+        v
+    };
+    let expected: serde_json::Map<String, Value> = NODES
+        .iter()
+        .map(|n| {
+            (n.to_string(), serde_json::json!({"publishers": publishers_of(n), "services": services_of(n)}))
+        })
+        .collect();
     let got = rclpy(domain, "graph", 30, &Value::Object(expected).to_string());
     let nodes = got["nodes"].as_object().unwrap();
     for node in NODES {
@@ -132,11 +144,27 @@ fn ros2_node_list_node_info_and_topic_list_t_see_the_graph_of_the_readme() {
             "ros2 action list: {server}"
         );
     }
-    // ros2 topic list -t: every topic of the README with its type
+    // ros2 topic list -t: every topic of the README with its type, and
+    // every topic of the graph with one type
     let topics = &got["topics"];
     for (topic, ty, _, _) in TOPICS {
         let types = topics[topic].as_array().unwrap_or_else(|| panic!("ros2 topic list lacks {topic}"));
-        assert!(types.contains(&Value::from(ty)), "ros2 topic list -t: {topic}: {types:?}");
+        assert_eq!(types, &vec![Value::from(ty)], "ros2 topic list -t: {topic}");
+    }
+    for (topic, types) in topics.as_object().unwrap() {
+        assert_eq!(types.as_array().unwrap().len(), 1, "ros2 topic list -t: {topic} has types {types}");
+    }
+    // ros2 topic info -v: every endpoint belongs to a named node
+    let named: Vec<&str> = NODES.iter().copied().chain(["rclpy_graph"]).collect();
+    for (topic, ends) in got["endpoints"].as_object().unwrap() {
+        for side in ["publishers", "subscriptions"] {
+            for node in ends[side].as_array().unwrap() {
+                assert!(
+                    named.contains(&node.as_str().unwrap()),
+                    "ros2 topic info -v {topic}: {side} of {node}"
+                );
+            }
+        }
     }
 }
 

@@ -54,7 +54,8 @@ def message_type(name):
 
 def graph(node, seconds, expected):
     """ros2 node list, ros2 node info NODE, ros2 topic list -t, ros2 action
-    list: waits until every expected node shows its expected publishers."""
+    list: waits until every expected node shows its expected endpoints
+    ({node: {"publishers": [...], "services": [...]}})."""
     from rclpy.action import get_action_server_names_and_types_by_node
 
     def view():
@@ -76,14 +77,24 @@ def graph(node, seconds, expected):
 
     def complete():
         nodes = view()
-        for name, pubs in expected.items():
-            seen = nodes.get(name, {}).get("publishers", {})
-            if not all(p in seen for p in pubs):
-                return False
+        for name, endpoints in expected.items():
+            for kind, names in endpoints.items():
+                seen = nodes.get(name, {}).get(kind, {})
+                if not all(n in seen for n in names):
+                    return False
         return True
 
     spin_until(node, seconds, complete)
-    return {"nodes": view(), "topics": dict(node.get_topic_names_and_types())}
+    topics = dict(node.get_topic_names_and_types())
+    # ros2 topic info -v TOPIC: which node each endpoint belongs to
+    endpoints = {
+        t: {
+            "publishers": sorted(i.node_name for i in node.get_publishers_info_by_topic(t)),
+            "subscriptions": sorted(i.node_name for i in node.get_subscriptions_info_by_topic(t)),
+        }
+        for t in topics
+    }
+    return {"nodes": view(), "topics": topics, "endpoints": endpoints}
 
 
 def echo(node, seconds, topics):

@@ -132,7 +132,9 @@ pub struct Spinner {
   status_event_senders: Arc<Mutex<Vec<async_channel::Sender<NodeEvent>>>>,
 
   sim_time: Arc<Mutex<ROSTime>>,
-  clock_topic: Topic,
+  // perpetua patch: the /clock reader exists only with use_sim_time (see
+  // Node::spinner).
+  clock_reader: Option<Subscription<builtin_interfaces::Time>>,
 
   parameter_servers: Option<ParameterServers>,
   parameter_events_writer: Arc<Publisher<raw::ParameterEvent>>,
@@ -164,11 +166,7 @@ impl Spinner {
     let ros_discovery_stream = ros_discovery_reader.async_stream();
     pin_mut!(ros_discovery_stream);
 
-    let ros_clock_reader = self
-      .ros_context
-      .create_subscription::<builtin_interfaces::Time>(&self.clock_topic, None)?;
-    let ros_clock_stream = ros_clock_reader.async_stream();
-    pin_mut!(ros_clock_stream);
+    let mut ros_clock_stream = self.clock_reader.as_ref().map(|r| Box::pin(r.async_stream()));
 
     // These are Option< impl Stream<_>>
     let mut get_parameters_stream_opt = self
@@ -204,7 +202,7 @@ impl Spinner {
           break;
         }
 
-        clock_msg = ros_clock_stream.select_next_some() => {
+        clock_msg = next_if_some(&mut ros_clock_stream).fuse() => {
           match clock_msg {
             Ok((time,_msg_info)) => {
               // Simulated time is updated internally unconditionally.
@@ -711,11 +709,23 @@ impl Node {
       None // No parameter services
     };
 
-    let clock_topic = self.create_topic(
-      &Name::new("/", "clock").unwrap(),
-      MessageTypeName::new("builtin_interfaces", "Time"),
-      &DEFAULT_SUBSCRIPTION_QOS,
-    )?;
+    // perpetua patch: as rclcpp's time source, the node reads /clock only
+    // when use_sim_time is on (here: when the spinner is made), with the
+    // type the clock's publishers use, rosgraph_msgs/msg/Clock (its CDR is
+    // that of the builtin_interfaces/Time it holds), and as one of the
+    // node's own readers, so that the graph shows it under this node. The
+    // release always made one typed builtin_interfaces/Time, from the
+    // context, announced under no node.
+    let clock_reader = if self.parameters.use_sim_time() {
+      let clock_topic = self.create_topic(
+        &Name::new("/", "clock").unwrap(),
+        MessageTypeName::new("rosgraph_msgs", "Clock"),
+        &DEFAULT_SUBSCRIPTION_QOS,
+      )?;
+      Some(self.create_subscription::<builtin_interfaces::Time>(&clock_topic, None)?)
+    } else {
+      None
+    };
 
     self.suppress_node_info_updates(false);
 
@@ -727,7 +737,7 @@ impl Node {
       external_nodes: Arc::clone(&self.external_nodes),
       status_event_senders: Arc::clone(&self.status_event_senders),
       sim_time: Arc::clone(&self.sim_time),
-      clock_topic,
+      clock_reader,
       parameter_servers,
       parameter_events_writer: Arc::clone(&self.parameter_events_writer),
       parameters: Arc::clone(&self.parameters),
