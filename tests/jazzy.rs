@@ -302,3 +302,26 @@ fn the_physics_follows_a_clock_published_by_rclpy() {
     assert_eq!(got["reached"]["2.5"], 2.5, "{got}");
     assert!(got["max_stamp"].as_f64().unwrap() <= 2.5 + 1e-6, "it does not run ahead of the clock: {got}");
 }
+
+#[test]
+fn replies_and_samples_of_100_kb_reach_rclpy_and_later_replies_too() {
+    let domain = domain(7);
+    // Three bubbles with 34,000-character names: /bubbles is a 100 kB sample.
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("long_names.toml");
+    let mut toml = String::new();
+    for (i, p) in ["[-2.0, 0.0, 2.0]", "[-1.0, 1.0, 2.0]", "[-1.0, 0.0, 3.0]"].iter().enumerate() {
+        toml += &format!("[[world.bubbles]]\nname = \"{}{i}\"\nposition = {p}\n", "b".repeat(34_000));
+    }
+    std::fs::write(&world, toml).unwrap();
+    let world_file = format!("world_file:={}", world.display());
+    let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]", "-p", &world_file]);
+    let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", &world_file]);
+    let got = rclpy(domain, "large", 30, "100000");
+    assert_eq!(got["bubble_name_lengths"], serde_json::json!([34_001, 34_001, 34_001]), "{got}");
+    let replies = got["reply_lengths"].as_array().unwrap();
+    // "no bubble named '<name>' in the registry; known: ..." repeats the
+    // name and the three long names.
+    assert!(replies[0].as_u64().unwrap() > 200_000, "the 100 kB request's reply: {replies:?}");
+    assert!(replies[1].as_u64().unwrap() > 100_000, "a later request's reply: {replies:?}");
+}

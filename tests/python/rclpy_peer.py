@@ -254,8 +254,30 @@ def clock_source(node, seconds, _):
     return {"reached": reached, "max_stamp": max(stamps or [0.0])}
 
 
+def large(node, seconds, size):
+    """Replies and samples of 100 kB: /bubbles whose names are long (the
+    world file's), /delete_model asked for a name of `size` characters
+    (its reply repeats it), then an ordinary request: its reply too."""
+    from perpetua_msgs.msg import Bubbles
+    from perpetua_msgs.srv import DeleteModel
+
+    bubbles = []
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(Bubbles, "/bubbles", bubbles.append, qos)
+    spin_until(node, seconds, lambda: len(bubbles) > 0)
+    client = node.create_client(DeleteModel, "/delete_model")
+    if not client.wait_for_service(timeout_sec=seconds):
+        return {"error": "/delete_model not available"}
+    replies = []
+    for name in ("x" * int(size), "small"):
+        reply = call(node, client, DeleteModel.Request(name=name), seconds)
+        replies.append(len(reply["status_message"]) if isinstance(reply, dict) else reply)
+    names = [len(b.name) for b in bubbles[0].bubbles] if bubbles else []
+    return {"bubble_name_lengths": names, "reply_lengths": replies}
+
+
 MODES = {"graph": graph, "echo": echo, "services": services, "action": action, "params": params,
-         "sim_time": sim_time, "clock_source": clock_source}
+         "sim_time": sim_time, "clock_source": clock_source, "large": large}
 
 
 def main():
