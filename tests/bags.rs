@@ -89,6 +89,16 @@ fn independent_readers_decode_every_message_of_a_recorded_bag() {
     ] {
         assert!(meta.contains(key), "metadata.yaml lacks {key}");
     }
+    // Each topic's REP 2011 type hash, as rosbag2 writes it (tests/jazzy.rs
+    // checks the generator's hashes against rosidl's).
+    let types: Vec<&str> = meta.lines().filter_map(|l| l.trim().strip_prefix("type: ")).collect();
+    let hashes: Vec<&str> =
+        meta.lines().filter_map(|l| l.trim().strip_prefix("type_description_hash: ")).collect();
+    assert_eq!(types.len(), hashes.len());
+    assert!(types.len() >= 10, "{meta}");
+    for (ty, hash) in types.iter().zip(&hashes) {
+        assert_eq!(Some(*hash), perpetua_msgs::type_hash(ty), "{ty}");
+    }
     let want = expected(&bag_dir, None);
     let n = want.lines().count();
     assert!(n > 1500, "{n} messages in 12 s");
@@ -167,5 +177,7 @@ fn the_sample_bag_in_bags_is_complete() {
     assert!(c.complete);
     assert_eq!(c.clock, Some(bag::BagClock::Simulated));
     assert_eq!(c.topics.len(), 13);
-    assert!(std::fs::read_to_string(dir.join("metadata.yaml")).unwrap().contains("version: 9"));
+    let meta = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
+    assert!(meta.contains("version: 9"));
+    assert!(!meta.contains("type_description_hash: \"\""), "every topic has its type hash: {meta}");
 }

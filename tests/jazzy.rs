@@ -11,9 +11,9 @@ use std::process::Command;
 use common::*;
 use serde_json::Value;
 
-/// Runs the rclpy peer in `mode` on `domain` with rmw_fastrtps_cpp on
-/// loopback only; its JSON.
-fn rclpy(domain: u16, mode: &str, seconds: u32, arg: &str) -> Value {
+/// The Jazzy venv's python on `domain`, with rmw_fastrtps_cpp on loopback
+/// only and perpetua_msgs from the colcon build on its paths.
+fn jazzy_python(domain: u16) -> Command {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let var = |name: &str, default: &str| {
         std::env::var(name).map(PathBuf::from).unwrap_or_else(|_| root.join(default))
@@ -27,16 +27,24 @@ fn rclpy(domain: u16, mode: &str, seconds: u32, arg: &str) -> Value {
         msgs.display()
     );
     let venv = python.parent().unwrap().parent().unwrap();
-    let out = Command::new(&python)
-        .arg(root.join("tests/python/rclpy_peer.py"))
-        .args([mode, &seconds.to_string(), arg])
+    let mut command = Command::new(&python);
+    command
         .env("ROS_DOMAIN_ID", domain.to_string())
         .env("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         .env("FASTRTPS_DEFAULT_PROFILES_FILE", root.join("tests/python/fastdds_loopback.xml"))
         .env("AMENT_PREFIX_PATH", format!("{}:{}", venv.display(), msgs.display()))
         .env("PYTHONPATH", msgs.join("lib/python3.11/site-packages"))
-        .env("LD_LIBRARY_PATH", format!("{}:{}", msgs.join("lib").display(), venv.join("lib").display()))
+        .env("LD_LIBRARY_PATH", format!("{}:{}", msgs.join("lib").display(), venv.join("lib").display()));
+    command
+}
+
+/// Runs the rclpy peer in `mode` on `domain`; its JSON.
+fn rclpy(domain: u16, mode: &str, seconds: u32, arg: &str) -> Value {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let out = jazzy_python(domain)
+        .arg(root.join("tests/python/rclpy_peer.py"))
+        .args([mode, &seconds.to_string(), arg])
         .output()
         .expect("the Jazzy venv's python runs");
     assert!(out.status.success(), "rclpy peer {mode}: {}", String::from_utf8_lossy(&out.stderr));
@@ -294,6 +302,7 @@ fn a_use_sim_time_node_follows_the_physics_clock() {
 
 #[test]
 fn the_physics_follows_a_clock_published_by_rclpy() {
+    let _turn = DOMAIN_6.lock().unwrap_or_else(|e| e.into_inner());
     let domain = domain(6);
     let _physics =
         node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]", "-p", "clock_source:=external"]);
@@ -324,4 +333,108 @@ fn replies_and_samples_of_100_kb_reach_rclpy_and_later_replies_too() {
     // name and the three long names.
     assert!(replies[0].as_u64().unwrap() > 200_000, "the 100 kB request's reply: {replies:?}");
     assert!(replies[1].as_u64().unwrap() > 100_000, "a later request's reply: {replies:?}");
+}
+
+/// The type hashes rosidl wrote in `share/<package>/<kind>/*.json` under
+/// `prefix`, by type name.
+fn rosidl_hashes(prefix: &std::path::Path, packages: &[&str]) -> std::collections::BTreeMap<String, String> {
+    let mut out = std::collections::BTreeMap::new();
+    for package in packages {
+        for kind in ["msg", "srv", "action"] {
+            let Ok(dir) = std::fs::read_dir(prefix.join("share").join(package).join(kind)) else { continue };
+            for file in dir.map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "json"))
+            {
+                let json: Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+                for h in json["type_hashes"].as_array().unwrap() {
+                    out.insert(
+                        h["type_name"].as_str().unwrap().to_owned(),
+                        h["hash_string"].as_str().unwrap().to_owned(),
+                    );
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_generators_type_hashes_are_those_rosidl_writes() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let msgs = std::env::var("PERPETUA_JAZZY_MSGS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| root.join("target/jazzy/install/perpetua_msgs"));
+    let python = std::env::var("PERPETUA_JAZZY_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| root.join(".venv-jazzy/bin/python"));
+    let venv = python.parent().unwrap().parent().unwrap().to_path_buf();
+    assert!(msgs.exists() && venv.exists(), "run `bash tests/run.sh` (Jazzy and the colcon build of msgs/)");
+    // perpetua_msgs by colcon; the standard packages as Jazzy's wheels ship them
+    let ours = rosidl_hashes(&msgs, &["perpetua_msgs"]);
+    let packages: Vec<&str> =
+        perpetua_msgs::TYPE_HASHES.iter().map(|(n, _)| n.split('/').next().unwrap()).collect();
+    let standard = rosidl_hashes(&venv, &packages);
+    assert!(ours.len() >= 20, "{ours:?}");
+    for (name, hash) in &ours {
+        assert_eq!(
+            perpetua_msgs::type_hash(name),
+            Some(hash.as_str()),
+            "{name}: the generator's against rosidl's"
+        );
+    }
+    let mut compared = 0;
+    for (name, hash) in perpetua_msgs::TYPE_HASHES {
+        if let Some(rosidl) = ours.get(*name).or_else(|| standard.get(*name)) {
+            assert_eq!(hash, rosidl, "{name}: the generator's against rosidl's");
+            compared += 1;
+        }
+    }
+    // every generated type is one of Jazzy's or ours
+    assert_eq!(compared, perpetua_msgs::TYPE_HASHES.len(), "types without a rosidl hash to compare with");
+}
+
+/// Two tests share a domain (a test binary has eight): one at a time.
+static DOMAIN_6: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+#[test]
+fn a_users_rclpy_controller_flies_uav_1_beside_uav_controller_0() {
+    let _turn = DOMAIN_6.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = domain(6);
+    // The graph without uav_controller_1: examples/rclpy_controller.py flies UAV 1.
+    let _physics = node_process(
+        domain,
+        "physics",
+        &["-p", "starts:=[-2.0, 1.0, 3.0, -2.0, 0.0, 3.0]", "-p", "real_time_factor:=4.0"],
+    );
+    let _server = node_process(domain, "action_server", &["-p", "uavs:=2"]);
+    let _controller_0 = node_process(domain, "uav_controller", &["-p", "uav_id:=0", "-p", "uavs:=2"]);
+    let mut node = test_node(domain, "rclpy_controller_watch");
+    let rewards = subscribe_all::<perpetua_msgs::perpetua_msgs::msg::RewardCollected>(
+        &mut node,
+        "/uav1_reward_collected",
+    );
+    let telemetry =
+        subscribe_all::<perpetua_msgs::perpetua_msgs::msg::LearningTelemetry>(&mut node, "/uav_0/telemetry");
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let out = jazzy_python(domain)
+        .arg(root.join("examples/rclpy_controller.py"))
+        .args(["--uav", "1", "--seconds", "20"])
+        .output()
+        .expect("the Jazzy venv's python runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let moves = got["moves"].as_u64().unwrap();
+    let learned = got["rewards"].as_u64().unwrap();
+    assert!(moves >= 10, "the greedy controller made {moves} moves in 20 s at 4x: {got}");
+    assert!(learned >= 2, "it flies to bubbles and pops them: {got}");
+    // Conservation: the reward messages of UAV 1 are the rewards its
+    // controller got in its results (plus at most the move it left running).
+    let mut messages = Vec::new();
+    let n = until("the reward messages of UAV 1", 10, || {
+        drain(&rewards, &mut messages);
+        (messages.len() as u64 >= learned).then_some(messages.len() as u64)
+    });
+    assert!(n == learned || n == learned + 1, "{n} reward messages, {learned} in the results");
+    let mut decisions = Vec::new();
+    drain(&telemetry, &mut decisions);
+    assert!(decisions.len() >= 10, "uav_controller 0 decided {} times beside it", decisions.len());
 }

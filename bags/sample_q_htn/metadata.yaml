@@ -21,7 +21,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
       message_count: 401
     - topic_metadata:
         name: /markers
@@ -37,7 +37,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
       message_count: 81
     - topic_metadata:
         name: /bubbles
@@ -53,7 +53,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_400fe349b10ab9394ccb74aa107711e8578f04cda11da75fa84e78614239393b
       message_count: 12
     - topic_metadata:
         name: /uav_0/pose
@@ -69,7 +69,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
       message_count: 401
     - topic_metadata:
         name: /uav_0/setpoint
@@ -85,7 +85,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897
       message_count: 4
     - topic_metadata:
         name: /uav_0
@@ -101,7 +101,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_835db75a57d84e59c4e11622a14ff3dc0313841729ccb0b56aede2188694c69e
       message_count: 88
     - topic_metadata:
         name: /uav0_reward_collected
@@ -117,7 +117,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_57fbd987a13d211117377ce4c8085d84ed40077a81c4c3efdebd47581346d7d2
       message_count: 2
     - topic_metadata:
         name: /uav_0/telemetry
@@ -133,7 +133,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_38ae6f882a3149141939e33bb396704dd6b188dfa25e8dd09b2d4dc0a50578a9
       message_count: 4
     - topic_metadata:
         name: /uav_1/pose
@@ -149,7 +149,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
       message_count: 401
     - topic_metadata:
         name: /uav_1/setpoint
@@ -165,7 +165,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897
       message_count: 4
     - topic_metadata:
         name: /uav_1
@@ -181,7 +181,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_835db75a57d84e59c4e11622a14ff3dc0313841729ccb0b56aede2188694c69e
       message_count: 87
     - topic_metadata:
         name: /uav1_reward_collected
@@ -197,7 +197,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_57fbd987a13d211117377ce4c8085d84ed40077a81c4c3efdebd47581346d7d2
       message_count: 1
     - topic_metadata:
         name: /uav_1/telemetry
@@ -213,7 +213,7 @@ rosbag2_bagfile_information:
             liveliness: automatic
             liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
             avoid_ros_namespace_conventions: false
-        type_description_hash: ""
+        type_description_hash: RIHS01_38ae6f882a3149141939e33bb396704dd6b188dfa25e8dd09b2d4dc0a50578a9
       message_count: 4
   compression_format: ""
   compression_mode: ""

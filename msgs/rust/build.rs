@@ -6,7 +6,8 @@
 //! the CDR order), its constants, its ROS and DDS type names, its own
 //! definition text and the full ros2msg schema text as rosbag2 writes it
 //! (the definition, then each dependency once, depth-first, after a line of
-//! 80 `=` and `MSG: pkg/Type`).
+//! 80 `=` and `MSG: pkg/Type`), and its REP 2011 type hash (RIHS01) as
+//! rosidl_generator_type_description computes it.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -32,6 +33,9 @@ struct Field {
     base: Base,
     array: Array,
     name: String,
+    /// The field's type as a type description (REP 2011) gives it:
+    /// type_id, capacity, string_capacity.
+    described: (u8, u64, u64),
 }
 
 #[derive(Debug, Clone)]
@@ -114,6 +118,7 @@ fn parse(full_name: &str, text: &str, file: &Path) -> Definition {
             continue;
         }
         let name = rest.split_whitespace().next().unwrap().to_owned();
+        let described = described_type(raw_type(line), &|why| fail(why));
         let (base, array) = match ty.find('[') {
             None => (ty, Array::None),
             Some(i) => {
@@ -138,9 +143,210 @@ fn parse(full_name: &str, text: &str, file: &Path) -> Definition {
                 None => Base::Message(format!("{package}/msg/{base}")),
             },
         };
-        fields.push(Field { base, array, name });
+        fields.push(Field { base, array, name, described });
     }
     Definition { full_name: full_name.to_owned(), fields, constants, text: text.to_owned() }
+}
+
+/// The type token of a field line, bounds included (`string<=8[<=3]`).
+fn raw_type(line: &str) -> &str {
+    line.split_whitespace().next().unwrap()
+}
+
+/// A field type's `type_id`, `capacity` and `string_capacity` in
+/// type_description_interfaces/msg/FieldType: the value type's id, plus 48
+/// for a fixed array, 96 for a bounded and 144 for an unbounded sequence.
+/// `char` is uint8 and `byte` an octet, as rosidl_adapter maps them.
+fn described_type(raw: &str, fail: &dyn Fn(&str)) -> (u8, u64, u64) {
+    let (element, array) = match raw.find('[') {
+        None => (raw, None),
+        Some(i) => (&raw[..i], Some(&raw[i + 1..raw.len() - 1])),
+    };
+    let number = |s: &str| {
+        s.parse::<u64>().unwrap_or_else(|_| {
+            fail("bad bound");
+            unreachable!("fail panics")
+        })
+    };
+    let (base, string_capacity) = match element.split_once("<=") {
+        Some((b, n)) => (b, number(n)),
+        None => (element, 0),
+    };
+    let id: u8 = match base {
+        "int8" => 2,
+        "uint8" | "char" => 3,
+        "int16" => 4,
+        "uint16" => 5,
+        "int32" => 6,
+        "uint32" => 7,
+        "int64" => 8,
+        "uint64" => 9,
+        "float32" => 10,
+        "float64" => 11,
+        "bool" => 15,
+        "byte" => 16,
+        "string" if string_capacity > 0 => 21,
+        "string" => 17,
+        "wstring" if string_capacity > 0 => 22,
+        "wstring" => 18,
+        _ => 1,
+    };
+    let (offset, capacity) = match array {
+        None => (0, 0),
+        Some("") => (144, 0),
+        Some(b) if b.starts_with("<=") => (96, number(&b[2..])),
+        Some(n) => (48, number(n)),
+    };
+    (id + offset, capacity, string_capacity)
+}
+
+/// One field of a type description: name, type_id, capacity,
+/// string_capacity, nested type name.
+type DescribedField = (String, u8, u64, u64, String);
+
+fn described(name: &str, id: u8, capacity: u64, nested: &str) -> DescribedField {
+    (name.to_owned(), id, capacity, 0, nested.to_owned())
+}
+
+/// The type descriptions of every type, with those rosidl makes for each
+/// service (the service, its event) and action (the action, its two
+/// services, their events, the feedback message), and ServiceEventInfo,
+/// which every event holds.
+fn type_descriptions(
+    defs: &BTreeMap<String, Definition>,
+    interfaces: &BTreeMap<(String, &str), Vec<(String, String)>>,
+) -> BTreeMap<String, Vec<DescribedField>> {
+    let mut map: BTreeMap<String, Vec<DescribedField>> = BTreeMap::new();
+    for (name, def) in defs {
+        let mut fields: Vec<DescribedField> = def
+            .fields
+            .iter()
+            .map(|f| {
+                let nested = match &f.base {
+                    Base::Message(m) => m.clone(),
+                    Base::Primitive(_) => String::new(),
+                };
+                (f.name.clone(), f.described.0, f.described.1, f.described.2, nested)
+            })
+            .collect();
+        if fields.is_empty() {
+            // rosidl gives an empty structure this one member
+            fields.push(described("structure_needs_at_least_one_member", 3, 0, ""));
+        }
+        map.insert(name.clone(), fields);
+    }
+    const TIME: &str = "builtin_interfaces/msg/Time";
+    const UUID: &str = "unique_identifier_msgs/msg/UUID";
+    const EVENT_INFO: &str = "service_msgs/msg/ServiceEventInfo";
+    map.insert(
+        EVENT_INFO.into(),
+        vec![
+            described("event_type", 3, 0, ""),
+            described("stamp", 1, 0, TIME),
+            described("client_gid", 51, 16, ""),
+            described("sequence_number", 8, 0, ""),
+        ],
+    );
+    let service = |map: &mut BTreeMap<String, Vec<DescribedField>>, s: &str| {
+        let (request, response, event) =
+            (format!("{s}_Request"), format!("{s}_Response"), format!("{s}_Event"));
+        map.insert(
+            event.clone(),
+            vec![
+                described("info", 1, 0, EVENT_INFO),
+                described("request", 97, 1, &request),
+                described("response", 97, 1, &response),
+            ],
+        );
+        map.insert(
+            s.to_owned(),
+            vec![
+                described("request_message", 1, 0, &request),
+                described("response_message", 1, 0, &response),
+                described("event_message", 1, 0, &event),
+            ],
+        );
+    };
+    for ((package, kind), list) in interfaces {
+        for (stem, _) in list {
+            let s = format!("{package}/{kind}/{stem}");
+            if *kind == "srv" {
+                service(&mut map, &s);
+                continue;
+            }
+            let part = |p: &str| format!("{s}_{p}");
+            map.insert(
+                part("SendGoal_Request"),
+                vec![described("goal_id", 1, 0, UUID), described("goal", 1, 0, &part("Goal"))],
+            );
+            map.insert(
+                part("SendGoal_Response"),
+                vec![described("accepted", 15, 0, ""), described("stamp", 1, 0, TIME)],
+            );
+            service(&mut map, &part("SendGoal"));
+            map.insert(part("GetResult_Request"), vec![described("goal_id", 1, 0, UUID)]);
+            map.insert(
+                part("GetResult_Response"),
+                vec![described("status", 2, 0, ""), described("result", 1, 0, &part("Result"))],
+            );
+            service(&mut map, &part("GetResult"));
+            map.insert(
+                part("FeedbackMessage"),
+                vec![described("goal_id", 1, 0, UUID), described("feedback", 1, 0, &part("Feedback"))],
+            );
+            map.insert(
+                s.clone(),
+                vec![
+                    described("goal", 1, 0, &part("Goal")),
+                    described("result", 1, 0, &part("Result")),
+                    described("feedback", 1, 0, &part("Feedback")),
+                    described("send_goal_service", 1, 0, &part("SendGoal")),
+                    described("get_result_service", 1, 0, &part("GetResult")),
+                    described("feedback_message", 1, 0, &part("FeedbackMessage")),
+                ],
+            );
+        }
+    }
+    map
+}
+
+/// One type description as Python's `json.dumps(separators=(', ', ': '))`
+/// writes it, without default values (they are not hashed).
+fn description_json(name: &str, fields: &[DescribedField]) -> String {
+    let fields: Vec<String> = fields
+        .iter()
+        .map(|(n, id, capacity, string_capacity, nested)| {
+            format!(
+                "{{\"name\": \"{n}\", \"type\": {{\"type_id\": {id}, \"capacity\": {capacity}, \
+                 \"string_capacity\": {string_capacity}, \"nested_type_name\": \"{nested}\"}}}}"
+            )
+        })
+        .collect();
+    format!("{{\"type_name\": \"{name}\", \"fields\": [{}]}}", fields.join(", "))
+}
+
+/// REP 2011's RIHS01 hash of `name`: SHA-256 of its description and those
+/// of every type it refers to, directly or not, sorted by name.
+fn type_hash(name: &str, map: &BTreeMap<String, Vec<DescribedField>>) -> String {
+    use sha2::{Digest, Sha256};
+    let mut referenced = std::collections::BTreeSet::new();
+    let mut queue = vec![name.to_owned()];
+    while let Some(t) = queue.pop() {
+        let fields = map.get(&t).unwrap_or_else(|| panic!("no type description of {t}"));
+        for (.., nested) in fields {
+            if !nested.is_empty() && referenced.insert(nested.clone()) {
+                queue.push(nested.clone());
+            }
+        }
+    }
+    let references: Vec<String> = referenced.iter().map(|r| description_json(r, &map[r])).collect();
+    let json = format!(
+        "{{\"type_description\": {}, \"referenced_type_descriptions\": [{}]}}",
+        description_json(name, &map[name]),
+        references.join(", ")
+    );
+    let digest = Sha256::digest(json.as_bytes());
+    format!("RIHS01_{}", digest.iter().map(|b| format!("{b:02x}")).collect::<String>())
 }
 
 /// "pkg/kind/Name" -> "crate::pkg::kind::Name"
@@ -213,7 +419,7 @@ fn field_name(name: &str) -> String {
     }
 }
 
-fn generate_struct(def: &Definition, defs: &BTreeMap<String, Definition>) -> String {
+fn generate_struct(def: &Definition, defs: &BTreeMap<String, Definition>, hash: &str) -> String {
     let short = def.full_name.rsplit('/').next().unwrap();
     let mut s = String::new();
     let _ = writeln!(s, "/// `{}`, generated from its definition:\n///\n/// ```text", def.full_name);
@@ -240,7 +446,7 @@ fn generate_struct(def: &Definition, defs: &BTreeMap<String, Definition>) -> Str
         s,
         "impl crate::RosMessage for {short} {{\n    const TYPE_NAME: &'static str = {:?};\n    \
          const DDS_TYPE_NAME: &'static str = {:?};\n    const DEFINITION: &'static str = {:?};\n    \
-         const SCHEMA: &'static str = {:?};\n}}\n",
+         const SCHEMA: &'static str = {:?};\n    const TYPE_HASH: &'static str = {hash:?};\n}}\n",
         def.full_name,
         dds_name(&def.full_name),
         def.text,
@@ -265,7 +471,7 @@ fn generate_struct(def: &Definition, defs: &BTreeMap<String, Definition>) -> Str
 }
 
 /// The marker type of a service or action, tying its parts together.
-fn generate_interface(package: &str, kind: &str, stem: &str, text: &str) -> String {
+fn generate_interface(package: &str, kind: &str, stem: &str, text: &str, hash: &str) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -281,13 +487,15 @@ fn generate_interface(package: &str, kind: &str, stem: &str, text: &str) -> Stri
         let _ = writeln!(
             s,
             "impl crate::RosService for {stem} {{\n    type Request = {stem}_Request;\n    type Response = {stem}_Response;\n    \
-             const PACKAGE: &'static str = {package:?};\n    const NAME: &'static str = {stem:?};\n}}\n"
+             const PACKAGE: &'static str = {package:?};\n    const NAME: &'static str = {stem:?};\n    \
+             const TYPE_HASH: &'static str = {hash:?};\n}}\n"
         );
     } else {
         let _ = writeln!(
             s,
             "impl crate::RosAction for {stem} {{\n    type Goal = {stem}_Goal;\n    type Result = {stem}_Result;\n    \
-             type Feedback = {stem}_Feedback;\n    const PACKAGE: &'static str = {package:?};\n    const NAME: &'static str = {stem:?};\n}}\n"
+             type Feedback = {stem}_Feedback;\n    const PACKAGE: &'static str = {package:?};\n    const NAME: &'static str = {stem:?};\n    \
+             const TYPE_HASH: &'static str = {hash:?};\n}}\n"
         );
     }
     s
@@ -356,6 +564,10 @@ fn main() {
         }
     }
 
+    let descriptions = type_descriptions(&defs, &interfaces);
+    let hashes: BTreeMap<&String, String> =
+        descriptions.keys().map(|n| (n, type_hash(n, &descriptions))).collect();
+
     let mut out = String::new();
     let mut by_package: BTreeMap<String, Vec<(&str, &Vec<String>)>> = BTreeMap::new();
     for ((package, kind), names) in &modules {
@@ -369,10 +581,11 @@ fn main() {
                 "/// `{package}/{kind}` types.\n#[allow(non_camel_case_types)]\npub mod {kind} {{"
             );
             for name in names.iter() {
-                out.push_str(&generate_struct(&defs[name], &defs));
+                out.push_str(&generate_struct(&defs[name], &defs, &hashes[name]));
             }
             for (stem, file_text) in interfaces.get(&(package.clone(), kind)).into_iter().flatten() {
-                out.push_str(&generate_interface(package, kind, stem, file_text));
+                let hash = &hashes[&format!("{package}/{kind}/{stem}")];
+                out.push_str(&generate_interface(package, kind, stem, file_text, hash));
             }
             let _ = writeln!(out, "}}");
         }
@@ -388,6 +601,14 @@ fn main() {
         writeln!(out, "/// The ROS type names of every generated type.\npub const TYPE_NAMES: &[&str] = &[");
     for name in defs.keys() {
         let _ = writeln!(out, "    {name:?},");
+    }
+    let _ = writeln!(out, "];");
+    let _ = writeln!(
+        out,
+        "/// The REP 2011 type hash (RIHS01) of every type, the services' and\n/// actions' implicit ones (events, goals' services, feedback messages) too,\n/// by ROS type name.\npub const TYPE_HASHES: &[(&str, &str)] = &["
+    );
+    for (name, hash) in &hashes {
+        let _ = writeln!(out, "    ({name:?}, {hash:?}),");
     }
     let _ = writeln!(out, "];");
     fs::write(PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("generated.rs"), out).unwrap();

@@ -13,6 +13,7 @@ Prints 'N passed, M failed' and exits non-zero on failure.
 
 import json
 import pathlib
+import re
 import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
@@ -48,9 +49,14 @@ if mode == 'complete':
         header = reader.get_header()
         if header.profile != 'ros2':
             failures.append(f'profile {header.profile!r}')
+        channel_hashes = {}
         for ch in reader.get_summary().channels.values():
             if 'offered_qos_profiles' not in ch.metadata:
                 failures.append(f'{ch.topic}: no offered_qos_profiles')
+            # rosbag2 (Jazzy) keeps each topic's REP 2011 type hash in its channel
+            channel_hashes[ch.topic] = ch.metadata.get('topic_type_hash', '')
+            if not re.fullmatch(r'RIHS01_[0-9a-f]{64}', channel_hashes[ch.topic]):
+                failures.append(f'{ch.topic}: topic_type_hash {channel_hashes[ch.topic]!r}')
         n = check(reader.iter_decoded_messages(log_time_order=False))
         if n != len(expected):
             failures.append(f'{n} messages read, {len(expected)} recorded')
@@ -60,6 +66,8 @@ if mode == 'complete':
         counts[e['topic']] = counts.get(e['topic'], 0) + 1
     with Reader(bag) as r:
         for c in r.connections:
+            if c.digest != channel_hashes.get(c.topic):
+                failures.append(f'rosbags: {c.topic} type_description_hash {c.digest!r}, MCAP {channel_hashes.get(c.topic)!r}')
             if counts.get(c.topic) != c.msgcount:
                 failures.append(f'rosbags: {c.topic} has {c.msgcount}, recorded {counts.get(c.topic)}')
             else:

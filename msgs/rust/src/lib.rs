@@ -37,6 +37,15 @@ pub trait RosMessage: Serialize + DeserializeOwned + Clone + Default + PartialEq
     /// The ros2msg schema: the definition and each dependency, as rosbag2
     /// writes it into MCAP.
     const SCHEMA: &'static str;
+    /// The REP 2011 type hash, `RIHS01_` and 64 hex digits, as rosidl
+    /// computes it.
+    const TYPE_HASH: &'static str;
+}
+
+/// The REP 2011 type hash of a type by its ROS name
+/// (`perpetua_msgs/msg/UavState`), if it is generated here.
+pub fn type_hash(type_name: &str) -> Option<&'static str> {
+    TYPE_HASHES.binary_search_by(|(n, _)| (*n).cmp(type_name)).ok().map(|i| TYPE_HASHES[i].1)
 }
 
 /// A service: its request and response types and its ROS name.
@@ -49,6 +58,8 @@ pub trait RosService {
     const PACKAGE: &'static str;
     /// Its name, e.g. `AddModel`.
     const NAME: &'static str;
+    /// Its REP 2011 type hash.
+    const TYPE_HASH: &'static str;
 }
 
 /// An action: its goal, result and feedback types and its ROS name.
@@ -63,6 +74,8 @@ pub trait RosAction {
     const PACKAGE: &'static str;
     /// Its name, e.g. `Move`.
     const NAME: &'static str;
+    /// Its REP 2011 type hash.
+    const TYPE_HASH: &'static str;
 }
 
 /// The names ros2-client wants for topics, services and actions of the

@@ -75,6 +75,12 @@ pub struct TopicSpec {
 }
 
 impl TopicSpec {
+    /// The REP 2011 type hash of its type, as rosbag2 records it (empty for
+    /// a type not generated from msgs/ or the standard packages here).
+    pub fn type_hash(&self) -> &'static str {
+        perpetua_msgs::type_hash(&self.type_name).unwrap_or("")
+    }
+
     /// A topic of message type `M`.
     pub fn of<M: RosMessage>(name: impl Into<String>, qos: Qos) -> Self {
         Self { name: name.into(), type_name: M::TYPE_NAME.to_owned(), schema: M::SCHEMA.to_owned(), qos }
@@ -192,7 +198,7 @@ impl BagWriter {
             };
             let metadata = BTreeMap::from([
                 ("offered_qos_profiles".to_owned(), t.qos.yaml("").trim_end().to_owned()),
-                ("topic_type_hash".to_owned(), String::new()),
+                ("topic_type_hash".to_owned(), t.type_hash().to_owned()),
             ]);
             channels.push(writer.add_channel(schema_id, &t.name, "cdr", &metadata).map_err(mcap_err(&path))?);
         }
@@ -273,7 +279,7 @@ pub fn metadata_yaml(file: &str, topics: &[TopicSpec], counts: &[u64], span: Opt
         let _ = writeln!(s, "    - topic_metadata:\n        name: {}\n        type: {}", t.name, t.type_name);
         s.push_str("        serialization_format: cdr\n        offered_qos_profiles:\n");
         s.push_str(&t.qos.yaml("          "));
-        let _ = writeln!(s, "        type_description_hash: \"\"\n      message_count: {count}");
+        let _ = writeln!(s, "        type_description_hash: {}\n      message_count: {count}", t.type_hash());
     }
     s.push_str("  compression_format: \"\"\n  compression_mode: \"\"\n");
     let _ = writeln!(s, "  relative_file_paths:\n    - {file}");
