@@ -98,6 +98,21 @@ fn publishers_of(node: &str) -> Vec<&'static str> {
     }
 }
 
+/// What each node subscribes to (README, "Subscriptions"; lockstep), sorted.
+fn subscriptions_of(node: &str) -> Vec<&'static str> {
+    match node {
+        "physics" => vec!["/tick_ack", "/uav_0/setpoint", "/uav_1/setpoint"],
+        "action_server" => vec!["/uav_0/pose", "/uav_1/pose"],
+        "uav_controller_0" => {
+            vec!["/uav_0", "/uav_0/move/_action/feedback", "/uav_0/move/_action/status", "/uav_1"]
+        }
+        "uav_controller_1" => {
+            vec!["/uav_0", "/uav_1", "/uav_1/move/_action/feedback", "/uav_1/move/_action/status"]
+        }
+        other => panic!("no node {other} in the README"),
+    }
+}
+
 const NODES: [&str; 4] = ["physics", "action_server", "uav_controller_0", "uav_controller_1"];
 
 fn type_of(topic: &str) -> &'static str {
@@ -119,7 +134,7 @@ fn ros2_node_list_node_info_and_topic_list_t_see_the_graph_of_the_readme() {
     let expected: serde_json::Map<String, Value> = NODES
         .iter()
         .map(|n| {
-            (n.to_string(), serde_json::json!({"publishers": publishers_of(n), "services": services_of(n)}))
+            (n.to_string(), serde_json::json!({"publishers": publishers_of(n), "services": services_of(n), "subscriptions": subscriptions_of(n)}))
         })
         .collect();
     let got = rclpy(domain, "graph", 30, &Value::Object(expected).to_string());
@@ -133,6 +148,11 @@ fn ros2_node_list_node_info_and_topic_list_t_see_the_graph_of_the_readme() {
         // every node has its parameter services and /rosout
         assert!(info["services"].get(format!("/{node}/get_parameters")).is_some(), "{node}: {info}");
         assert_eq!(info["publishers"]["/rosout"], Value::from(vec!["rcl_interfaces/msg/Log"]), "{node}");
+        // ros2 node info: its subscriptions, all of them (README, "Subscriptions")
+        let mut subscribed: Vec<&str> =
+            info["subscriptions"].as_object().unwrap().keys().map(|k| k.as_str()).collect();
+        subscribed.sort_unstable();
+        assert_eq!(subscribed, subscriptions_of(node), "ros2 node info /{node}");
     }
     let server = &nodes["action_server"];
     for (service, ty) in
