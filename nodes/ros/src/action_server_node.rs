@@ -50,9 +50,9 @@ pub fn params() -> Vec<ParamSpec> {
         ParamSpec::new(
             "state_period_s",
             P::Double(perpetua_graph::messages::STATE_PERIOD_S),
-            "publish each UAV's state at least this often, simulated s",
+            "publish each UAV's state at least this often, simulated s; 0: at every tick",
         )
-        .allowed(Allowed::Above(0.0)),
+        .allowed(Allowed::AtLeast(0.0)),
         ParamSpec::new(
             "lockstep",
             P::Boolean(false),
@@ -410,6 +410,15 @@ mod tests {
         let info = GoalInfo { goal_id: id, stamp: Time::from_nanos(stamp_ns) };
         let bytes = perpetua_msgs::to_cdr(&info).unwrap();
         cdr_encoding::from_bytes::<_, byteorder::LittleEndian>(&bytes[4..]).unwrap().0
+    }
+
+    #[test]
+    fn a_state_period_of_zero_publishes_at_every_tick_and_is_allowed() {
+        // `perpetua bench --dds` measures latency with every tick's state.
+        let spec = params().into_iter().find(|p| p.name == "state_period_s").unwrap();
+        assert!(spec.check(&P::Double(0.0)).is_ok());
+        assert!(spec.check(&P::Double(-0.1)).is_err());
+        assert!(spec.check(&P::Double(f64::NAN)).is_err());
     }
 
     #[test]

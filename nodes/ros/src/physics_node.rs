@@ -14,6 +14,7 @@ use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_physics::{Pacing, PhysicsOutput, PhysicsProtocol, PhysicsSim, RunAhead};
 use ros2_client::log::LogLevel;
+use ros2_client::ros2::WriteError;
 use ros2_client::ParameterValue as P;
 
 use crate::graph::{latched_qos, point3, seconds, stream_qos, time, uav_topic};
@@ -145,11 +146,15 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
 
     let mut stop = ros.stop_requests();
     let mut parameter_sets = ros.parameter_sets();
+    let dropped = std::cell::Cell::new(0u64);
+    let stream_sample = |what: &str, result: Result<(), String>, would_block: bool| -> anyhow::Result<()> {
+        dropped_or_fatal(&ros, &dropped, what, result, would_block)
+    };
     let publish_poses = |protocol: &PhysicsProtocol, t: f64| -> anyhow::Result<()> {
         for (uav, p) in protocol.positions().iter().enumerate() {
-            pose_pubs[uav]
-                .publish(pose_message(p, t))
-                .map_err(|e| anyhow::anyhow!("publishing a pose: {e:?}"))?;
+            let r = pose_pubs[uav].publish(pose_message(p, t));
+            let would_block = matches!(r, Err(WriteError::WouldBlock { .. }));
+            stream_sample("a pose", r.map_err(|e| format!("{e:?}")), would_block)?;
         }
         Ok(())
     };
@@ -160,8 +165,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 PhysicsOutput::Tick { t, .. } => {
                     publish_poses(protocol, t)?;
                     if let Some(c) = &clock_pub {
-                        c.publish(Clock { clock: time(t) })
-                            .map_err(|e| anyhow::anyhow!("publishing /clock: {e:?}"))?;
+                        let r = c.publish(Clock { clock: time(t) });
+                        let would_block = matches!(r, Err(WriteError::WouldBlock { .. }));
+                        stream_sample("/clock", r.map_err(|e| format!("{e:?}")), would_block)?;
                     }
                 }
                 PhysicsOutput::Finished { t } => {
@@ -256,6 +262,35 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             }
         }
     })?
+}
+
+/// A pose or clock sample that would block (a reliable reader lags, as
+/// they do when the physics runs flat out) is dropped and counted, with a
+/// warning at the 1st, 2nd, 4th, 8th ... drop: these are streams, the next
+/// tick supersedes it, and in lockstep the unacknowledged tick's poses are
+/// sent again. Any other failure to publish stops the node.
+fn dropped_or_fatal(
+    ros: &RosNode,
+    dropped: &std::cell::Cell<u64>,
+    what: &str,
+    result: Result<(), String>,
+    would_block: bool,
+) -> anyhow::Result<()> {
+    match result {
+        Ok(()) => Ok(()),
+        Err(_) if would_block => {
+            dropped.set(dropped.get() + 1);
+            let n = dropped.get();
+            if n.is_power_of_two() {
+                ros.log(
+                    LogLevel::Warn,
+                    &format!("{what} would block (a reader lags): dropped; {n} dropped so far"),
+                );
+            }
+            Ok(())
+        }
+        Err(e) => Err(anyhow::anyhow!("publishing {what}: {e}")),
+    }
 }
 
 /// Applies every setpoint already received, without waiting; a malformed or
