@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use perpetua_agent::{Algorithm, Controller, Telemetry};
+use perpetua_agent::{Algorithm, Controller, SourceCounts, Telemetry};
 use perpetua_engine::config::Config;
 use perpetua_engine::episode::{EpisodeResult, NoObserver};
 use perpetua_engine::seeds::{splitmix64, stream_seed_labelled, Component};
@@ -605,12 +605,17 @@ fn telemetry_dict<'py>(py: Python<'py>, t: &Telemetry) -> PyResult<Bound<'py, Py
     d.set_item("decisions", t.decisions)?;
     d.set_item("moves_finished", t.moves_finished)?;
     d.set_item("eps", t.eps)?;
-    let s = PyDict::new(py);
-    s.set_item("random", t.sources.random)?;
-    s.set_item("optimal", t.sources.optimal)?;
-    s.set_item("planner", t.sources.planner)?;
-    s.set_item("no_plan", t.sources.no_plan)?;
-    d.set_item("sources", s)?;
+    d.set_item("sources", sources_dict(py, &t.sources)?)?;
+    Ok(d)
+}
+
+/// Where the actions came from, as the telemetry and the episodes give it.
+fn sources_dict<'py>(py: Python<'py>, s: &SourceCounts) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("random", s.random)?;
+    d.set_item("optimal", s.optimal)?;
+    d.set_item("planner", s.planner)?;
+    d.set_item("no_plan", s.no_plan)?;
     Ok(d)
 }
 
@@ -631,12 +636,7 @@ fn episode_dict<'py>(py: Python<'py>, r: &EpisodeResult) -> PyResult<Bound<'py, 
         e.set_item("states_visited", u.states_visited)?;
         e.set_item("decisions", u.decisions)?;
         e.set_item("eps", u.eps)?;
-        let s = PyDict::new(py);
-        s.set_item("random", u.sources.random)?;
-        s.set_item("optimal", u.sources.optimal)?;
-        s.set_item("planner", u.sources.planner)?;
-        s.set_item("no_plan", u.sources.no_plan)?;
-        e.set_item("sources", s)?;
+        e.set_item("sources", sources_dict(py, &u.sources)?)?;
         uavs.append(e)?;
     }
     d.set_item("uavs", uavs)?;
