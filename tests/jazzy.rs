@@ -390,9 +390,9 @@ fn the_generators_type_hashes_are_those_rosidl_writes() {
     assert!(msgs.exists() && venv.exists(), "run `bash tests/run.sh` (Jazzy and the colcon build of msgs/)");
     // perpetua_msgs by colcon; the standard packages as Jazzy's wheels ship them
     let ours = rosidl_hashes(&msgs, &["perpetua_msgs"]);
-    let packages: Vec<&str> =
+    let packages: std::collections::BTreeSet<&str> =
         perpetua_msgs::TYPE_HASHES.iter().map(|(n, _)| n.split('/').next().unwrap()).collect();
-    let standard = rosidl_hashes(&venv, &packages);
+    let standard = rosidl_hashes(&venv, &packages.into_iter().collect::<Vec<_>>());
     assert!(ours.len() >= 20, "{ours:?}");
     for (name, hash) in &ours {
         assert_eq!(

@@ -98,6 +98,8 @@ fn parse(full_name: &str, text: &str, file: &Path) -> Definition {
         let fail = |why: &str| -> ! { panic!("{}:{}: {why}: {raw}", file.display(), n + 1) };
         let (ty, rest) = line.split_once(char::is_whitespace).unwrap_or_else(|| fail("expected 'type name'"));
         let rest = rest.trim();
+        // The type as written, bounds included (`string<=8[<=3]`).
+        let written = ty;
         // A bounded string is a string on the wire.
         let ty = match ty.split_once("<=") {
             Some(("string", _)) => "string",
@@ -118,7 +120,7 @@ fn parse(full_name: &str, text: &str, file: &Path) -> Definition {
             continue;
         }
         let name = rest.split_whitespace().next().unwrap().to_owned();
-        let described = described_type(raw_type(line), &|why| fail(why));
+        let described = described_type(written).unwrap_or_else(|| fail("bad bound"));
         let (base, array) = match ty.find('[') {
             None => (ty, Array::None),
             Some(i) => {
@@ -148,28 +150,19 @@ fn parse(full_name: &str, text: &str, file: &Path) -> Definition {
     Definition { full_name: full_name.to_owned(), fields, constants, text: text.to_owned() }
 }
 
-/// The type token of a field line, bounds included (`string<=8[<=3]`).
-fn raw_type(line: &str) -> &str {
-    line.split_whitespace().next().unwrap()
-}
-
 /// A field type's `type_id`, `capacity` and `string_capacity` in
 /// type_description_interfaces/msg/FieldType: the value type's id, plus 48
 /// for a fixed array, 96 for a bounded and 144 for an unbounded sequence.
 /// `char` is uint8 and `byte` an octet, as rosidl_adapter maps them.
-fn described_type(raw: &str, fail: &dyn Fn(&str)) -> (u8, u64, u64) {
-    let (element, array) = match raw.find('[') {
-        None => (raw, None),
-        Some(i) => (&raw[..i], Some(&raw[i + 1..raw.len() - 1])),
+/// `None` for a bound that is not a number.
+fn described_type(written: &str) -> Option<(u8, u64, u64)> {
+    let (element, array) = match written.find('[') {
+        None => (written, None),
+        Some(i) => (&written[..i], Some(&written[i + 1..written.len() - 1])),
     };
-    let number = |s: &str| {
-        s.parse::<u64>().unwrap_or_else(|_| {
-            fail("bad bound");
-            unreachable!("fail panics")
-        })
-    };
+    let number = |s: &str| s.parse::<u64>().ok();
     let (base, string_capacity) = match element.split_once("<=") {
-        Some((b, n)) => (b, number(n)),
+        Some((b, n)) => (b, number(n)?),
         None => (element, 0),
     };
     let id: u8 = match base {
@@ -194,10 +187,10 @@ fn described_type(raw: &str, fail: &dyn Fn(&str)) -> (u8, u64, u64) {
     let (offset, capacity) = match array {
         None => (0, 0),
         Some("") => (144, 0),
-        Some(b) if b.starts_with("<=") => (96, number(&b[2..])),
-        Some(n) => (48, number(n)),
+        Some(b) if b.starts_with("<=") => (96, number(&b[2..])?),
+        Some(n) => (48, number(n)?),
     };
-    (id + offset, capacity, string_capacity)
+    Some((id + offset, capacity, string_capacity))
 }
 
 /// One field of a type description: name, type_id, capacity,

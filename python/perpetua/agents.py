@@ -18,9 +18,10 @@ from typing import Any
 
 from . import _core
 
-__all__ = ["BuiltIn", "builtin", "play"]
+__all__ = ["ALGORITHMS", "BuiltIn", "builtin", "play"]
 
-ALGORITHMS = ("q", "q_htn", "random", "htn_only")
+#: The thesis's algorithms by name, in the experiment's order.
+ALGORITHMS = tuple(_core.ALGORITHMS)
 
 
 class BuiltIn:
@@ -55,9 +56,8 @@ class BuiltIn:
 
 def builtin(env, algorithm: str) -> dict[str, BuiltIn]:
     """An agent of ``algorithm`` for each of ``env``'s agents, for the
-    episode it was last reset to."""
-    if algorithm not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
+    episode it was last reset to (an unknown algorithm is refused, naming
+    the four)."""
     return {a: BuiltIn(env, a, algorithm) for a in env.possible_agents}
 
 

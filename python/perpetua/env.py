@@ -138,7 +138,7 @@ class PerpetuaParallelEnv(ParallelEnv):
                 raise ValueError(f"seed {seed} is negative; give an integer from 0 to 2**64 - 1")
         self._core.reset(seed, starts)
         self.agents = self.possible_agents[:]
-        observations, _, _, _, infos = self._view()
+        observations, _, _, infos = self._view()
         return observations, infos
 
     def step(self, actions: dict[str, Any]):
@@ -159,7 +159,7 @@ class PerpetuaParallelEnv(ParallelEnv):
                     + ", ".join(f"{i} ({m})" for i, m in enumerate(self._core.moves))
                 ) from None
         self._core.step(chosen)
-        observations, rewards, over, masks, infos = self._view()
+        observations, rewards, over, infos = self._view()
         terminations = dict.fromkeys(self.agents, False)
         truncations = dict.fromkeys(self.agents, over)
         if over:
@@ -174,21 +174,13 @@ class PerpetuaParallelEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """Every agent's observed state, stacked."""
-        return np.stack([self._observe(i)["observation"] for i in range(len(self.possible_agents))])
+        return np.stack([np.asarray(self._core.observe(i)[0], dtype=np.int64) for i in self._ids.values()])
 
     # -- what the agents see -----------------------------------------------
 
-    def _observe(self, uav: int) -> dict[str, Any]:
-        fields, index, mask = self._core.observe(uav)
-        return {
-            "observation": np.asarray(fields, dtype=np.int64),
-            "state_index": np.int64(index),
-            "action_mask": np.asarray(mask, dtype=np.int8),
-        }
-
     def _view(self):
-        """Observations, rewards, whether the episode is over, masks and
-        infos, from one call into the core."""
+        """Observations, rewards, whether the episode is over and infos,
+        from one call into the core; the masks kept for the action spaces."""
         t, over, acting, rewards, uavs = self._core.view()
         observations, infos, masks = {}, {}, {}
         for (agent, i), (fields, index, mask, tau, others) in zip(self._ids.items(), uavs):
@@ -201,7 +193,7 @@ class PerpetuaParallelEnv(ParallelEnv):
             }
             infos[agent] = {"acts": i in acting, "t": t, "tau": tau, "others": others}
         self._masks = masks
-        return observations, dict(zip(self.possible_agents, map(float, rewards))), over, masks, infos
+        return observations, dict(zip(self.possible_agents, map(float, rewards))), over, infos
 
 
 class PerpetuaAECEnv(AECEnv):

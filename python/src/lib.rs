@@ -11,7 +11,7 @@ use perpetua_engine::config::Config;
 use perpetua_engine::episode::{EpisodeResult, NoObserver};
 use perpetua_engine::seeds::{splitmix64, stream_seed_labelled, Component};
 use perpetua_engine::{episode_specs, run_episodes, Engine};
-use perpetua_world::{Cell, Direction, Move, OtherUav, StateSpace, TimeReward, UavState};
+use perpetua_world::{moves_text, Cell, Direction, Move, OtherUav, StateSpace, TimeReward, UavState};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
@@ -32,30 +32,13 @@ fn py_cell(c: Cell) -> PyCell {
     (c.ix, c.iy, c.iz)
 }
 
-/// A time reward's code in the observation: 0 recently popped, 1 popped
-/// a while ago, 2 available (the thesis's values 0, 2, 3 in order).
-fn time_code(t: TimeReward) -> i64 {
-    match t {
-        TimeReward::RecentlyPopped => 0,
-        TimeReward::PoppedAWhileAgo => 1,
-        TimeReward::Available => 2,
-    }
-}
-
-fn time_reward(code: i64) -> Option<TimeReward> {
-    match code {
-        0 => Some(TimeReward::RecentlyPopped),
-        1 => Some(TimeReward::PoppedAWhileAgo),
-        2 => Some(TimeReward::Available),
-        _ => None,
-    }
-}
-
 /// The observation's fields: way-point, one time reward per bubble, the
 /// direction of the adjacent other UAV.
 fn fields(s: &UavState) -> Vec<i64> {
     let mut f = vec![i64::from(s.waypoint.ix), i64::from(s.waypoint.iy), i64::from(s.waypoint.iz)];
-    f.extend(s.time_rewards.iter().map(|&t| time_code(t)));
+    // each time reward as its digit of the dense index: 0 recently popped,
+    // 1 popped a while ago, 2 available (the thesis's values 0, 2, 3)
+    f.extend(s.time_rewards.iter().map(|&t| t.code() as i64));
     f.push(i64::from(s.direction.value()));
     f
 }
@@ -71,14 +54,12 @@ fn state_of_fields(f: &[i64], bubbles: usize) -> PyResult<UavState> {
         return Err(bad());
     }
     let index = |v: i64| i32::try_from(v).map_err(|_| bad());
-    let time_rewards =
-        f[3..3 + bubbles].iter().map(|&c| time_reward(c).ok_or_else(bad)).collect::<PyResult<_>>()?;
+    let time_rewards = f[3..3 + bubbles]
+        .iter()
+        .map(|&c| u64::try_from(c).ok().and_then(TimeReward::from_code).ok_or_else(bad))
+        .collect::<PyResult<_>>()?;
     let direction = u8::try_from(f[3 + bubbles]).ok().and_then(Direction::from_value).ok_or_else(bad)?;
     Ok(UavState { waypoint: Cell::new(index(f[0])?, index(f[1])?, index(f[2])?), time_rewards, direction })
-}
-
-fn moves_text(moves: impl Iterator<Item = Move>) -> String {
-    moves.map(|m| format!("{} ({})", m.index(), m.name())).collect::<Vec<_>>().join(", ")
 }
 
 /// A Python value as TOML, for a configuration key.
@@ -539,10 +520,11 @@ impl BuiltInAgent {
     /// experiment seeds it.
     #[new]
     fn new(core: &Core, uav: usize, algorithm_name: &str) -> PyResult<Self> {
+        let algorithm = algorithm(algorithm_name)?;
         let seed = core.agent_seed(uav)?;
         let c = &core.config;
         Ok(Self {
-            controller: Controller::new(uav, algorithm(algorithm_name)?, c.agent, &c.world, seed),
+            controller: Controller::new(uav, algorithm, c.agent, &c.world, seed),
             bubbles: c.world.bubbles.len(),
         })
     }
@@ -670,7 +652,6 @@ fn experiment<'py>(
 /// p-values of Welch's t, Mann-Whitney U and Brown-Forsythe.
 #[pyfunction]
 fn compare<'py>(py: Python<'py>, a: Vec<f64>, b: Vec<f64>) -> PyResult<Bound<'py, PyDict>> {
-    use perpetua_engine::stats::{brown_forsythe_test, mann_whitney_u_test, welch_t_test, Summary};
     if a.len() < 2 || b.len() < 2 {
         return Err(PyValueError::new_err(format!(
             "each sample needs at least 2 values (episodes); got {} and {}",
@@ -678,17 +659,17 @@ fn compare<'py>(py: Python<'py>, a: Vec<f64>, b: Vec<f64>) -> PyResult<Bound<'py
             b.len()
         )));
     }
-    let (sa, sb) = (Summary::of(&a), Summary::of(&b));
+    let t = perpetua_engine::stats::TwoSamples::of(&a, &b);
     let d = PyDict::new(py);
-    d.set_item("n_a", sa.n)?;
-    d.set_item("n_b", sb.n)?;
-    d.set_item("mean_a", sa.mean)?;
-    d.set_item("mean_b", sb.mean)?;
-    d.set_item("sd_a", sa.sd)?;
-    d.set_item("sd_b", sb.sd)?;
-    d.set_item("welch_p", welch_t_test(&a, &b))?;
-    d.set_item("mann_whitney_p", mann_whitney_u_test(&a, &b))?;
-    d.set_item("brown_forsythe_p", brown_forsythe_test(&[&a, &b]))?;
+    d.set_item("n_a", t.a.n)?;
+    d.set_item("n_b", t.b.n)?;
+    d.set_item("mean_a", t.a.mean)?;
+    d.set_item("mean_b", t.b.mean)?;
+    d.set_item("sd_a", t.a.sd)?;
+    d.set_item("sd_b", t.b.sd)?;
+    d.set_item("welch_p", t.welch_p)?;
+    d.set_item("mann_whitney_p", t.mann_whitney_p)?;
+    d.set_item("brown_forsythe_p", t.brown_forsythe_p)?;
     Ok(d)
 }
 
@@ -706,6 +687,7 @@ fn check_config(
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("ALGORITHMS", Algorithm::ALL.map(Algorithm::name).to_vec())?;
     m.add_class::<Core>()?;
     m.add_class::<BuiltInAgent>()?;
     m.add_function(wrap_pyfunction!(experiment, m)?)?;

@@ -16,7 +16,7 @@
 
 use std::collections::VecDeque;
 
-use perpetua_world::{Grid, Move, OtherUav, Severity, StateSpace, StateUpdate, UavState};
+use perpetua_world::{moves_text, Move, OtherUav, Severity, StateSpace, StateUpdate, UavState};
 
 use crate::controller::{Controller, Decision, Telemetry};
 
@@ -102,7 +102,6 @@ pub struct ControllerProtocol {
     uav: usize,
     /// The agent that decides, or none when decisions come from outside.
     controller: Option<Controller>,
-    grid: Grid,
     space: StateSpace,
     options: ControllerOptions,
     /// The latest state of every UAV, this one included.
@@ -136,7 +135,6 @@ impl ControllerProtocol {
         Self {
             uav,
             controller,
-            grid: space.grid().clone(),
             space,
             options,
             states: vec![None; uavs],
@@ -167,7 +165,7 @@ impl ControllerProtocol {
     /// The moves the UAV may make from `waypoint`: the thesis's pruned
     /// action list (the moves that stay on the grid).
     pub fn legal_moves(&self, waypoint: perpetua_world::Cell) -> impl Iterator<Item = Move> + '_ {
-        self.grid.pruned_moves(waypoint)
+        self.space.grid().pruned_moves(waypoint)
     }
 
     /// The decision from outside: `mv` is sent as the goal. Refused, with
@@ -178,9 +176,7 @@ impl ControllerProtocol {
             return Err(format!("uav_{} does not need a decision now", self.uav));
         };
         let from = request.state.waypoint;
-        if !self.grid.pruned_moves(from).any(|m| m == mv) {
-            let legal: Vec<String> =
-                self.grid.pruned_moves(from).map(|m| format!("{} ({})", m.index(), m.name())).collect();
+        if !self.legal_moves(from).any(|m| m == mv) {
             return Err(format!(
                 "uav_{}: {} ({}) leaves the grid from way-point ({} {} {}); legal moves there: {}",
                 self.uav,
@@ -189,7 +185,7 @@ impl ControllerProtocol {
                 from.ix,
                 from.iy,
                 from.iz,
-                legal.join(", ")
+                moves_text(self.legal_moves(from))
             ));
         }
         let (state_index, t) = (request.state_index, request.t);

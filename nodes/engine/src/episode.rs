@@ -83,19 +83,6 @@ impl<O: EpisodeObserver> EpisodeObserver for Option<O> {
 pub struct NoObserver;
 impl EpisodeObserver for NoObserver {}
 
-/// Who decides the UAVs' moves.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Deciders {
-    /// Every UAV runs the built-in algorithm of the episode's spec.
-    BuiltIn,
-    /// The decisions come from outside ([`Engine::decide`]); `seed_label`
-    /// is hashed into the seeds in place of an algorithm's name.
-    External {
-        /// The name in the seed derivation ([`crate::seeds`]).
-        seed_label: String,
-    },
-}
-
 /// The protocols of one episode and the bus between them.
 pub struct Engine {
     spec: EpisodeSpec,
@@ -104,8 +91,11 @@ pub struct Engine {
     controllers: Vec<ControllerProtocol>,
     metrics: EpisodeMetrics,
     started: bool,
-    /// The tick being delivered: its acknowledgement once the server gave it.
-    open_tick: Option<Option<f64>>,
+    /// Decisions come from outside ([`Engine::decide`]).
+    external: bool,
+    /// A tick's outputs are being delivered: it waits for decisions from
+    /// outside before the action server acknowledges it.
+    tick_open: bool,
     failed_moves: u64,
     goals_sent: u64,
 }
@@ -114,7 +104,7 @@ impl Engine {
     /// An episode at t = 0 with every UAV at rest at its start, each
     /// running `spec`'s algorithm.
     pub fn new(config: &Config, spec: EpisodeSpec) -> Self {
-        Self::with_deciders(config, spec, &Deciders::BuiltIn)
+        Self::with_deciders(config, spec, None)
     }
 
     /// An episode whose moves are decided outside ([`Self::decide`]); the
@@ -124,24 +114,23 @@ impl Engine {
         // The spec's algorithm names no agent here; metrics use it only
         // for Algorithm 1's eps, which external agents report themselves.
         let spec = EpisodeSpec { algorithm: Algorithm::Random, starts };
-        Self::with_deciders(config, spec, &Deciders::External { seed_label: seed_label.to_owned() })
+        Self::with_deciders(config, spec, Some(seed_label))
     }
 
-    fn with_deciders(config: &Config, spec: EpisodeSpec, deciders: &Deciders) -> Self {
+    /// With the built-in agents of `spec`'s algorithm, or, given the seed
+    /// label of `external`, with decisions from outside.
+    fn with_deciders(config: &Config, spec: EpisodeSpec, external: Option<&str>) -> Self {
         let grid = &config.world.grid;
         let n = spec.starts.len();
         let starts: Vec<Point3<f64>> = spec.starts.iter().map(|&c| grid.position(c)).collect();
-        let label = match deciders {
-            Deciders::BuiltIn => spec.algorithm.name(),
-            Deciders::External { seed_label } => seed_label.as_str(),
-        };
+        let label = external.unwrap_or(spec.algorithm.name());
         let seed = |c| stream_seed_labelled(config.seed, label, grid, &spec.starts, c);
         let noise: Vec<u64> = (0..n).map(|u| seed(Component::Physics(u))).collect();
         let space = StateSpace::new(grid, config.world.bubbles.len()).expect("checked by the config loader");
         let options = ControllerOptions { lockstep: true, ..ControllerOptions::default() };
         let controllers = (0..n)
-            .map(|u| match deciders {
-                Deciders::BuiltIn => {
+            .map(|u| match external {
+                None => {
                     let c = Controller::new(
                         u,
                         spec.algorithm,
@@ -151,7 +140,7 @@ impl Engine {
                     );
                     ControllerProtocol::new(c, space.clone(), n, options)
                 }
-                Deciders::External { .. } => ControllerProtocol::external(u, space.clone(), n, options),
+                Some(_) => ControllerProtocol::external(u, space.clone(), n, options),
             })
             .collect();
         let sim = PhysicsSim::new(config.physics, &starts, &noise);
@@ -166,7 +155,8 @@ impl Engine {
             controllers,
             metrics: EpisodeMetrics::new(config, spec.algorithm, n),
             started: false,
-            open_tick: None,
+            external: external.is_some(),
+            tick_open: false,
             failed_moves: 0,
             goals_sent: 0,
             spec,
@@ -225,26 +215,22 @@ impl Engine {
     /// together, in the order the engine would have made them.
     pub fn advance(&mut self, observer: &mut dyn EpisodeObserver) -> Vec<usize> {
         loop {
-            let ack = match self.open_tick {
-                Some(ack) => ack,
-                None => {
-                    self.begin_tick(observer);
-                    None
-                }
-            };
-            let ack = self.deliver(observer).or(ack);
-            match ack {
+            if !self.tick_open {
+                self.begin_tick(observer);
+            }
+            // The acknowledgement comes once every UAV has its goal, so a
+            // tick left open for decisions has not had it yet.
+            match self.deliver(observer) {
                 Some(t) => {
-                    self.open_tick = None;
+                    self.tick_open = false;
                     self.physics.handle_tick_ack(t);
                     self.metrics.end_of_tick(t, self.physics.is_finished());
-                    let external = self.controllers.iter().any(|c| c.controller().is_none());
-                    if !external || self.physics.is_finished() {
+                    if !self.external || self.physics.is_finished() {
                         return Vec::new();
                     }
                 }
                 None => {
-                    self.open_tick = Some(None);
+                    self.tick_open = true;
                     let waiting: Vec<usize> = (0..self.controllers.len())
                         .filter(|&u| self.controllers[u].decision_request().is_some())
                         .collect();

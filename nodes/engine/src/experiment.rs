@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use crate::config::Config;
 use crate::episode::{EpisodeResult, EpisodeSpec};
-use crate::stats::{brown_forsythe_test, mann_whitney_u_test, welch_t_test, Summary};
+use crate::stats::{Summary, TwoSamples};
 
 /// The episodes of the experiment, in output order: by algorithm as
 /// configured, then by start set.
@@ -230,18 +230,18 @@ pub fn compare_values(
     xs: &[f64],
     ys: &[f64],
 ) -> Comparison {
-    let (sa, sb) = (Summary::of(xs), Summary::of(ys));
+    let t = TwoSamples::of(xs, ys);
     Comparison {
         a,
         b,
         metric,
-        mean_a: sa.mean,
-        mean_b: sb.mean,
-        sd_a: sa.sd,
-        sd_b: sb.sd,
-        welch_p: welch_t_test(xs, ys),
-        mann_whitney_p: mann_whitney_u_test(xs, ys),
-        brown_forsythe_p: brown_forsythe_test(&[xs, ys]),
+        mean_a: t.a.mean,
+        mean_b: t.b.mean,
+        sd_a: t.a.sd,
+        sd_b: t.b.sd,
+        welch_p: t.welch_p,
+        mann_whitney_p: t.mann_whitney_p,
+        brown_forsythe_p: t.brown_forsythe_p,
     }
 }
 

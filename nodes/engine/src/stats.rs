@@ -37,6 +37,36 @@ impl Summary {
     }
 }
 
+/// Two samples of a metric as the experiment compares two algorithms:
+/// means, sample standard deviations and the two-sided p-values of
+/// Welch's t, Mann-Whitney U and Brown-Forsythe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwoSamples {
+    /// Summary of the first.
+    pub a: Summary,
+    /// Summary of the second.
+    pub b: Summary,
+    /// Welch's t, two-sided.
+    pub welch_p: f64,
+    /// Mann-Whitney U, two-sided.
+    pub mann_whitney_p: f64,
+    /// Brown-Forsythe, equal variances.
+    pub brown_forsythe_p: f64,
+}
+
+impl TwoSamples {
+    /// The comparison of `xs` with `ys`.
+    pub fn of(xs: &[f64], ys: &[f64]) -> Self {
+        Self {
+            a: Summary::of(xs),
+            b: Summary::of(ys),
+            welch_p: welch_t_test(xs, ys),
+            mann_whitney_p: mann_whitney_u_test(xs, ys),
+            brown_forsythe_p: brown_forsythe_test(&[xs, ys]),
+        }
+    }
+}
+
 fn mean(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len() as f64
 }

@@ -147,14 +147,9 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut stop = ros.stop_requests();
     let mut parameter_sets = ros.parameter_sets();
     let dropped = std::cell::Cell::new(0u64);
-    let stream_sample = |what: &str, result: Result<(), String>, would_block: bool| -> anyhow::Result<()> {
-        dropped_or_fatal(&ros, &dropped, what, result, would_block)
-    };
     let publish_poses = |protocol: &PhysicsProtocol, t: f64| -> anyhow::Result<()> {
         for (uav, p) in protocol.positions().iter().enumerate() {
-            let r = pose_pubs[uav].publish(pose_message(p, t));
-            let would_block = matches!(r, Err(WriteError::WouldBlock { .. }));
-            stream_sample("a pose", r.map_err(|e| format!("{e:?}")), would_block)?;
+            dropped_or_fatal(&ros, &dropped, "a pose", pose_pubs[uav].publish(pose_message(p, t)))?;
         }
         Ok(())
     };
@@ -165,9 +160,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 PhysicsOutput::Tick { t, .. } => {
                     publish_poses(protocol, t)?;
                     if let Some(c) = &clock_pub {
-                        let r = c.publish(Clock { clock: time(t) });
-                        let would_block = matches!(r, Err(WriteError::WouldBlock { .. }));
-                        stream_sample("/clock", r.map_err(|e| format!("{e:?}")), would_block)?;
+                        dropped_or_fatal(&ros, &dropped, "/clock", c.publish(Clock { clock: time(t) }))?;
                     }
                 }
                 PhysicsOutput::Finished { t } => {
@@ -269,16 +262,15 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
 /// warning at the 1st, 2nd, 4th, 8th ... drop: these are streams, the next
 /// tick supersedes it, and in lockstep the unacknowledged tick's poses are
 /// sent again. Any other failure to publish stops the node.
-fn dropped_or_fatal(
+fn dropped_or_fatal<D: std::fmt::Debug>(
     ros: &RosNode,
     dropped: &std::cell::Cell<u64>,
     what: &str,
-    result: Result<(), String>,
-    would_block: bool,
+    result: Result<(), WriteError<D>>,
 ) -> anyhow::Result<()> {
     match result {
         Ok(()) => Ok(()),
-        Err(_) if would_block => {
+        Err(WriteError::WouldBlock { .. }) => {
             dropped.set(dropped.get() + 1);
             let n = dropped.get();
             if n.is_power_of_two() {
@@ -289,7 +281,7 @@ fn dropped_or_fatal(
             }
             Ok(())
         }
-        Err(e) => Err(anyhow::anyhow!("publishing {what}: {e}")),
+        Err(e) => Err(anyhow::anyhow!("publishing {what}: {e:?}")),
     }
 }
 

@@ -97,6 +97,12 @@ impl Move {
     }
 }
 
+/// Moves as messages list them: `1 (move_right), 3 (move_forward)`, each
+/// with its action index.
+pub fn moves_text(moves: impl Iterator<Item = Move>) -> String {
+    moves.map(|m| format!("{} ({})", m.index(), m.name())).collect::<Vec<_>>().join(", ")
+}
+
 impl std::fmt::Display for Move {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())

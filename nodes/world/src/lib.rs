@@ -15,7 +15,7 @@ pub mod testing;
 
 pub use action_server::{ActionServer, ActiveMove, MoveEnd, MoveGoal, MoveRejection, MoveResult, OtherUav};
 pub use config::{BubbleSpec, MoveParams, WorldConfig};
-pub use grid::{Cell, Grid, Move};
+pub use grid::{moves_text, Cell, Grid, Move};
 pub use laws::{Bubble, LawsOutcome, Pop, World};
 pub use protocol::{
     ActionServerProtocol, CancelAnswer, CancelCode, CancelTarget, GoalId, GoalRecord, GoalResult, GoalStatus,

@@ -37,8 +37,9 @@ impl TimeReward {
         }
     }
 
-    /// The base-3 digit of the dense index: 0, 1, 2 for 0, 2, 3.
-    const fn code(self) -> u64 {
+    /// The base-3 digit of the dense index: 0, 1, 2 for 0, 2, 3 (also the
+    /// Python environment's observation).
+    pub const fn code(self) -> u64 {
         match self {
             TimeReward::RecentlyPopped => 0,
             TimeReward::PoppedAWhileAgo => 1,
@@ -46,11 +47,13 @@ impl TimeReward {
         }
     }
 
-    const fn from_code(c: u64) -> Self {
+    /// The time reward of a digit, if it is one.
+    pub const fn from_code(c: u64) -> Option<Self> {
         match c {
-            0 => TimeReward::RecentlyPopped,
-            1 => TimeReward::PoppedAWhileAgo,
-            _ => TimeReward::Available,
+            0 => Some(TimeReward::RecentlyPopped),
+            1 => Some(TimeReward::PoppedAWhileAgo),
+            2 => Some(TimeReward::Available),
+            _ => None,
         }
     }
 }
@@ -186,7 +189,7 @@ impl StateSpace {
         let waypoint = self.grid.cell_of_index(rest / self.pow3);
         let mut time_rewards = vec![TimeReward::Available; self.bubbles as usize];
         for t in time_rewards.iter_mut().rev() {
-            *t = TimeReward::from_code(tcode % 3);
+            *t = TimeReward::from_code(tcode % 3).expect("a base-3 digit");
             tcode /= 3;
         }
         UavState { waypoint, time_rewards, direction }
