@@ -336,9 +336,10 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
             starts: &spec.starts,
             pacing,
             service_mapping: "enhanced".into(),
+            checkpoints: None,
         };
         let mut nodes = spawn(&node_commands(&episode), Some(domain), true)?;
-        let outcome = supervise(&mut nodes, &stop, || {
+        let outcome = supervise(&mut nodes, &stop, false, || {
             watcher.poll();
         });
         let ended = Instant::now();
@@ -410,6 +411,7 @@ fn idle_cpu(
         starts: &starts,
         pacing,
         service_mapping: "enhanced".into(),
+        checkpoints: None,
     };
     let cmds: Vec<_> =
         node_commands(&episode).into_iter().filter(|(_, program, _)| program != "uav_controller").collect();

@@ -12,16 +12,20 @@ use perpetua_engine::{Config, EpisodeResult, EpisodeSpec};
 use perpetua_ros::observer::EpisodeWatcher;
 use perpetua_ros::runtime::domain_id_from_env;
 
-use crate::launch::{node_commands, spawn, stop_all, stop_flag, supervise, Episode, Pacing};
+use crate::launch::{node_commands, spawn, stop_all, stop_flag, supervise, CheckpointDir, Episode, Pacing};
 
 /// Runs `specs` over DDS, `jobs` (at least 1) at a time; `on_done` is
 /// called after each episode. The results are in the order of `specs`.
+/// With `respawn`, a node that dies is started again and resumes the
+/// episode from its checkpoint.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn run(
     config: &Config,
     world_file: String,
     sets: Vec<String>,
     specs: &[EpisodeSpec],
     jobs: usize,
+    respawn: bool,
     on_done: &(dyn Fn(&EpisodeResult) + Sync),
 ) -> anyhow::Result<Vec<EpisodeResult>> {
     let stop = stop_flag()?;
@@ -33,7 +37,7 @@ pub(crate) fn run(
         while failure.lock().unwrap().is_none() {
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(spec) = specs.get(i) else { break };
-            match run_episode(config, &world_file, &sets, spec, i, base, &stop) {
+            match run_episode(config, &world_file, &sets, spec, i, base, respawn, &stop) {
                 Ok(result) => {
                     on_done(&result);
                     results.lock().unwrap()[i] = Some(result);
@@ -56,6 +60,7 @@ pub(crate) fn run(
 }
 
 /// Episode `i` on a domain of its own.
+#[allow(clippy::too_many_arguments)]
 fn run_episode(
     config: &Config,
     world_file: &str,
@@ -63,6 +68,7 @@ fn run_episode(
     spec: &EpisodeSpec,
     i: usize,
     base: u16,
+    respawn: bool,
     stop: &AtomicBool,
 ) -> anyhow::Result<EpisodeResult> {
     // A fresh domain per episode: nothing of the last one's transient-local
@@ -70,6 +76,7 @@ fn run_episode(
     // Below 102: ROS 2 warns that higher domains' ports may clash on Linux.
     let domain = ((usize::from(base) + i % 50) % 102) as u16;
     let mut watcher = EpisodeWatcher::new(domain, spec.starts.len())?;
+    let checkpoints = CheckpointDir::new("dds")?;
     let episode = Episode {
         config,
         world_file: world_file.to_owned(),
@@ -78,9 +85,10 @@ fn run_episode(
         starts: &spec.starts,
         pacing: Pacing::Lockstep,
         service_mapping: "enhanced".into(),
+        checkpoints: Some(checkpoints.path()),
     };
     let mut nodes = spawn(&node_commands(&episode), Some(domain), true)?;
-    let outcome = supervise(&mut nodes, stop, || {
+    let outcome = supervise(&mut nodes, stop, respawn, || {
         watcher.poll();
     });
     // The last decisions' telemetry is on its way.

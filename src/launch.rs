@@ -3,7 +3,7 @@
 //! down cleanly at the end of `--duration` or on Ctrl-C, and the node that
 //! died named if one does.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -45,6 +45,9 @@ pub(crate) struct LaunchArgs {
     /// Service mapping of the nodes: enhanced (Fast DDS, Jazzy's default) or cyclone.
     #[arg(long, default_value = "enhanced")]
     service_mapping: String,
+    /// Start a node that dies again, with its arguments, as ROS 2 launch's respawn does; it resumes the episode from its checkpoint.
+    #[arg(long)]
+    respawn: bool,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -63,6 +66,63 @@ fn yaml_list<T: std::fmt::Display>(items: &[T]) -> String {
 pub(crate) struct Running {
     name: String,
     child: Child,
+    /// How it was started, to start it again.
+    command: Option<NodeCommand>,
+    /// When it was started again, lately.
+    respawns: Vec<Instant>,
+}
+
+/// A node program and its arguments, as spawned.
+#[derive(Clone)]
+struct NodeCommand {
+    program: String,
+    args: Vec<String>,
+    domain: Option<u16>,
+    quiet: bool,
+}
+
+impl NodeCommand {
+    fn spawn(&self, name: &str) -> anyhow::Result<Child> {
+        let exe: PathBuf = std::env::current_exe().context("finding the perpetua executable")?;
+        let mut cmd = Command::new(&exe);
+        cmd.arg("node").arg(&self.program).args(&self.args);
+        if let Some(d) = self.domain {
+            cmd.env("ROS_DOMAIN_ID", d.to_string());
+        }
+        if self.quiet {
+            cmd.stderr(std::process::Stdio::null());
+        }
+        die_with_parent(&mut cmd);
+        cmd.spawn().with_context(|| format!("starting node {name}"))
+    }
+}
+
+/// A directory of an episode's node checkpoints, removed with this value.
+pub(crate) struct CheckpointDir(PathBuf);
+
+impl CheckpointDir {
+    /// A new, empty directory under the system's temporary directory.
+    pub(crate) fn new(label: &str) -> anyhow::Result<Self> {
+        use std::sync::atomic::AtomicUsize;
+        static NEXT: AtomicUsize = AtomicUsize::new(0);
+        let n = NEXT.fetch_add(1, Ordering::SeqCst);
+        let dir = std::env::temp_dir().join(format!("perpetua-{label}-{}-{n}", std::process::id()));
+        // Left by an earlier process of the same id: not this run's.
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(Self(dir))
+    }
+
+    /// The directory.
+    pub(crate) fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for CheckpointDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 impl Running {
@@ -126,6 +186,8 @@ pub(crate) struct Episode<'a> {
     pub(crate) starts: &'a [perpetua_world::Cell],
     pub(crate) pacing: Pacing,
     pub(crate) service_mapping: String,
+    /// Where the nodes keep their checkpoints, if they do.
+    pub(crate) checkpoints: Option<&'a Path>,
 }
 
 /// The node programs of an episode with their arguments, in start order:
@@ -137,7 +199,7 @@ pub(crate) fn node_commands(e: &Episode) -> Vec<(String, String, Vec<String>)> {
     let n = e.starts.len();
     let seed = |c| stream_seed(config.seed, e.algorithm, grid, e.starts, c) as i64;
     let common = |name: &str| -> Vec<String> {
-        vec![
+        let mut args = vec![
             "--ros-args".into(),
             "-r".into(),
             format!("__node:={name}"),
@@ -145,7 +207,12 @@ pub(crate) fn node_commands(e: &Episode) -> Vec<(String, String, Vec<String>)> {
             format!("world_file:='{}'", e.world_file),
             "-p".into(),
             format!("set:={}", yaml_strings(&e.sets)),
-        ]
+        ];
+        if let Some(dir) = e.checkpoints.filter(|_| CHECKPOINTED.iter().any(|n| name.starts_with(n))) {
+            let file = dir.join(format!("{name}.json"));
+            args.extend(["-p".into(), format!("checkpoint:='{}'", file.display())]);
+        }
+        args
     };
     let lockstep = matches!(e.pacing, Pacing::Lockstep);
     let rtf = match e.pacing {
@@ -213,23 +280,22 @@ pub(crate) fn spawn(
     domain: Option<u16>,
     quiet: bool,
 ) -> anyhow::Result<Vec<Running>> {
-    let exe: PathBuf = std::env::current_exe().context("finding the perpetua executable")?;
     let mut nodes = Vec::new();
     for (name, program, args) in commands {
-        let mut cmd = Command::new(&exe);
-        cmd.arg("node").arg(program).args(args);
-        if let Some(d) = domain {
-            cmd.env("ROS_DOMAIN_ID", d.to_string());
-        }
-        if quiet {
-            cmd.stderr(std::process::Stdio::null());
-        }
-        die_with_parent(&mut cmd);
-        let child = cmd.spawn().with_context(|| format!("starting node {name}"))?;
-        nodes.push(Running { name: name.clone(), child });
+        let command = NodeCommand { program: program.clone(), args: args.clone(), domain, quiet };
+        let child = command.spawn(name)?;
+        nodes.push(Running { name: name.clone(), child, command: Some(command), respawns: Vec::new() });
     }
     Ok(nodes)
 }
+
+/// The nodes that keep a checkpoint (by name prefix).
+const CHECKPOINTED: [&str; 1] = ["uav_controller"];
+
+/// A node that dies this often within [`RESPAWN_WINDOW`] is not started
+/// again: it is failing, not being killed.
+const RESPAWN_LIMIT: usize = 20;
+const RESPAWN_WINDOW: Duration = Duration::from_secs(10);
 
 /// Makes the child get SIGTERM when this process dies, whatever kills it
 /// (SIGKILL included), so that no node outlives its launcher; the node
@@ -254,10 +320,12 @@ fn die_with_parent(cmd: &mut Command) {
 }
 
 /// Waits until the physics ends its episode (`Ok`), a node dies (`Err`
-/// naming it), or `stop` is set; `tick` runs every few milliseconds.
+/// naming it; with `respawn`, it is started again instead, unless it keeps
+/// dying), or `stop` is set; `tick` runs every few milliseconds.
 pub(crate) fn supervise(
     nodes: &mut [Running],
     stop: &AtomicBool,
+    respawn: bool,
     mut tick: impl FnMut(),
 ) -> anyhow::Result<bool> {
     loop {
@@ -270,7 +338,23 @@ pub(crate) fn supervise(
                 if n.name == "physics" && status.success() {
                     return Ok(true);
                 }
-                return Err(anyhow!("node {} died with {}", n.name, describe(status)));
+                let died = format!("node {} died with {}", n.name, describe(status));
+                n.respawns.retain(|at| at.elapsed() < RESPAWN_WINDOW);
+                match &n.command {
+                    Some(command) if respawn && n.respawns.len() < RESPAWN_LIMIT => {
+                        eprintln!("perpetua: {died}; starting it again");
+                        n.child = command.spawn(&n.name)?;
+                        n.respawns.push(Instant::now());
+                    }
+                    Some(_) if respawn => {
+                        return Err(anyhow!(
+                            "{died}, the {}th time in {} s; not starting it again",
+                            RESPAWN_LIMIT + 1,
+                            RESPAWN_WINDOW.as_secs()
+                        ))
+                    }
+                    _ => return Err(anyhow!(died)),
+                }
             }
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -321,6 +405,7 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         )
     })?;
     let pacing = if args.lockstep { Pacing::Lockstep } else { Pacing::RealTime(args.rtf) };
+    let checkpoints = CheckpointDir::new("launch")?;
     let episode = Episode {
         config: &config,
         world_file: world_file_arg(&args.config)?,
@@ -329,6 +414,7 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         starts,
         pacing,
         service_mapping: args.service_mapping.clone(),
+        checkpoints: Some(checkpoints.path()),
     };
     let stop = stop_flag()?;
     eprintln!(
@@ -358,10 +444,11 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
             .context("starting the recorder")?;
         // The recorder's readers should match before the first tick.
         std::thread::sleep(Duration::from_millis(500));
-        Some(Running { name: "recorder".into(), child })
+        Some(Running { name: "recorder".into(), child, command: None, respawns: Vec::new() })
     };
     let mut nodes = spawn(&node_commands(&episode), None, false)?;
-    let outcome = supervise(&mut nodes, &stop, || {});
+    eprintln!("perpetua launch: the nodes' checkpoints are in {}", checkpoints.path().display());
+    let outcome = supervise(&mut nodes, &stop, args.respawn, || {});
     stop_all(&mut nodes);
     // The recorder last, so that it has the nodes' last messages.
     if let Some(r) = recorder.take() {

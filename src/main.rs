@@ -120,6 +120,9 @@ struct ExperimentArgs {
     /// Record every episode as a rosbag2 MCAP bag under DIR (<algorithm>_<episode>); in-process engine only.
     #[arg(long, value_name = "DIR")]
     bags: Option<PathBuf>,
+    /// With --engine dds: start a node that dies again, as ROS 2 launch's respawn does; it resumes its episode from its checkpoint.
+    #[arg(long)]
+    respawn: bool,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -166,6 +169,11 @@ fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     let bar = episode_bar(specs.len(), args.quiet);
     let started = Instant::now();
     let episodes = match args.engine {
+        EngineKind::Inproc if args.respawn => {
+            anyhow::bail!(
+                "--respawn starts the node processes of --engine dds again; the in-process engine has none"
+            )
+        }
         EngineKind::Inproc => match &args.bags {
             None => run_episodes(&config, &specs, args.jobs, &|_| bar.inc(1)),
             Some(dir) => bags::run_with_bags(&config, &specs, args.jobs, dir, &|_| bar.inc(1))?,
@@ -176,9 +184,15 @@ fn run_experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         EngineKind::Dds => {
             let sets = [args.config.set.clone(), args.extra_sets()?].concat();
             let jobs = if args.jobs == 0 { rayon::current_num_threads() } else { args.jobs };
-            dds_engine::run(&config, launch::world_file_arg(&args.config)?, sets, &specs, jobs, &|_| {
-                bar.inc(1)
-            })?
+            dds_engine::run(
+                &config,
+                launch::world_file_arg(&args.config)?,
+                sets,
+                &specs,
+                jobs,
+                args.respawn,
+                &|_| bar.inc(1),
+            )?
         }
     };
     let wall_s = started.elapsed().as_secs_f64();

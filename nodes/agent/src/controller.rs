@@ -125,7 +125,7 @@ impl AgentParams {
 }
 
 /// One decision.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Decision {
     /// The move to execute.
     pub mv: Move,
@@ -138,7 +138,7 @@ pub struct Decision {
 }
 
 /// How many actions came from where.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SourceCounts {
     /// Random actions.
     pub random: u64,
@@ -151,7 +151,7 @@ pub struct SourceCounts {
 }
 
 /// The learning telemetry of one controller (SPEC section 6).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Telemetry {
     /// The last decision's eps.
     pub eps: f64,
@@ -176,7 +176,7 @@ pub struct Telemetry {
 /// A decision awaiting its move's result: the state and move to learn
 /// about, and what the decision changed, so that a goal that never ran
 /// leaves no trace (the same draws are made again when it is retried).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Pending {
     state: u64,
     mv: Move,
@@ -186,7 +186,7 @@ struct Pending {
 }
 
 /// A UAV's agent: its algorithm, state dictionary and random stream.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Controller {
     uav: usize,
     algorithm: Algorithm,

@@ -16,17 +16,28 @@
 
 use std::collections::VecDeque;
 
-use perpetua_world::{moves_text, Move, OtherUav, Severity, StateSpace, StateUpdate, UavState};
+use perpetua_world::{moves_text, GoalId, Move, OtherUav, Severity, StateSpace, StateUpdate, UavState};
+use serde::{Deserialize, Serialize};
 
 use crate::controller::{Controller, Decision, Telemetry};
 
 /// What the controller sends, publishes or logs.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControllerOutput {
-    /// Send this move as the goal of the UAV's move action.
+    /// Send this move as the goal of the UAV's move action, under this id.
+    /// A goal sent again (after a restart) has the id it had: the action
+    /// server takes a known id as the goal it already has.
     SendGoal {
         /// The move.
         mv: Move,
+        /// The goal's id.
+        goal: GoalId,
+    },
+    /// The goal `goal` was accepted (or, after a restart, may be running):
+    /// ask for its result.
+    AwaitResult {
+        /// The goal's id.
+        goal: GoalId,
     },
     /// A decision's goal was accepted: publish its telemetry.
     Telemetry {
@@ -49,7 +60,7 @@ pub enum ControllerOutput {
 }
 
 /// How the controller takes its turns.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ControllerOptions {
     /// Decide first only once every lower-numbered UAV is moving and every
     /// UAV's state is known, as the in-process engine does.
@@ -57,17 +68,21 @@ pub struct ControllerOptions {
     /// After a refused or lost goal, decide again this much later, simulated
     /// s (in lockstep at once: simulated time waits for the goal).
     pub retry_delay_s: f64,
+    /// Makes this controller's goal ids its own: a node draws it once, at
+    /// its first start, so that a controller started afresh does not reuse
+    /// the ids of an earlier one that the server still remembers.
+    pub goal_id_nonce: u64,
 }
 
 impl Default for ControllerOptions {
     fn default() -> Self {
-        Self { lockstep: false, retry_delay_s: 0.1 }
+        Self { lockstep: false, retry_delay_s: 0.1, goal_id_nonce: 0 }
     }
 }
 
 /// What a decision is made from: the controller's view at the moment its
 /// UAV needs its next move.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DecisionRequest {
     /// Simulated time of the decision, s.
     pub t: f64,
@@ -79,7 +94,7 @@ pub struct DecisionRequest {
     pub others: Vec<OtherUav>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 enum Phase {
     /// Waiting for this UAV's state (and, in lockstep, its turn) before
     /// the first decision.
@@ -88,16 +103,20 @@ enum Phase {
     Deciding(DecisionRequest),
     /// The goal of the move was sent; waiting for it to be accepted. The
     /// agent's own decision comes with it, for the telemetry.
-    Sent { decision: Option<Decision>, state_index: u64, t: f64 },
+    Sent { mv: Move, goal: GoalId, decision: Option<Decision>, state_index: u64, t: f64 },
     /// Accepted; waiting for its result.
-    Running,
+    Running { goal: GoalId },
     /// Refused or lost: decide again at simulated time `at`.
     Retry { at: f64 },
 }
 
 /// A UAV controller's logic: its agent, what it knows of every UAV's
 /// state, and where its goal is.
-#[derive(Debug, Clone)]
+///
+/// It serialises (serde) to what a restarted node needs to go on where it
+/// was: a node writes it as its checkpoint whenever [`Self::revision`]
+/// moves, and after reading one back calls [`Self::resume`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ControllerProtocol {
     uav: usize,
     /// The agent that decides, or none when decisions come from outside.
@@ -108,6 +127,16 @@ pub struct ControllerProtocol {
     states: Vec<Option<StateUpdate>>,
     now: f64,
     phase: Phase,
+    /// Goals sent, numbering their ids.
+    goals_sent: u64,
+    /// Moves on each change a restart must not lose.
+    revision: u64,
+    /// Restarted from a checkpoint: waiting for every UAV's state again
+    /// before going on.
+    #[serde(skip)]
+    resuming: bool,
+    /// Drained by the driver before it writes a checkpoint.
+    #[serde(skip)]
     outputs: VecDeque<ControllerOutput>,
 }
 
@@ -140,7 +169,46 @@ impl ControllerProtocol {
             states: vec![None; uavs],
             now: 0.0,
             phase: Phase::Start,
+            goals_sent: 0,
+            revision: 0,
+            resuming: false,
             outputs: VecDeque::new(),
+        }
+    }
+
+    /// Counts the changes that a restarted node must find in its
+    /// checkpoint: decisions, goals sent, answered or lost, results
+    /// learned from. States and times are not among them: the graph's
+    /// latched state topics give them again.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    /// Goes on after a restart from a checkpoint, once every UAV's state
+    /// has come again (the states kept may be older than the graph's, and
+    /// the next decision is made from what the graph says now): a goal
+    /// that was on its way is sent again (the server knows it by its id if
+    /// it came), and the result of one that was running is asked for
+    /// again.
+    pub fn resume(&mut self) {
+        self.states.iter_mut().for_each(|s| *s = None);
+        self.resuming = true;
+    }
+
+    fn go_on(&mut self) {
+        self.resuming = false;
+        match self.phase {
+            Phase::Sent { mv, goal, .. } => self.outputs.push_back(ControllerOutput::SendGoal { mv, goal }),
+            Phase::Running { goal } => self.outputs.push_back(ControllerOutput::AwaitResult { goal }),
+            Phase::Start | Phase::Deciding(_) | Phase::Retry { .. } => self.try_decide(),
+        }
+    }
+
+    /// The goal sent or running, if any.
+    pub fn goal(&self) -> Option<GoalId> {
+        match self.phase {
+            Phase::Sent { goal, .. } | Phase::Running { goal } => Some(goal),
+            _ => None,
         }
     }
 
@@ -200,7 +268,7 @@ impl ControllerProtocol {
 
     /// Whether the goal was accepted and its result is awaited.
     pub fn awaiting_result(&self) -> bool {
-        self.phase == Phase::Running
+        matches!(self.phase, Phase::Running { .. })
     }
 
     /// What to send, publish or log next.
@@ -221,7 +289,9 @@ impl ControllerProtocol {
     /// Simulated time has reached `t` (the clock, or a driver's timer).
     pub fn handle_timeout(&mut self, t: f64) {
         self.now = self.now.max(t);
-        self.try_decide();
+        if !self.resuming {
+            self.try_decide();
+        }
     }
 
     /// A UAV's state (from its state topic).
@@ -229,19 +299,27 @@ impl ControllerProtocol {
         if let Some(slot) = self.states.get_mut(update.uav) {
             *slot = Some(update);
             self.now = self.now.max(update.t);
+            if self.resuming {
+                if self.states.iter().all(Option::is_some) {
+                    self.go_on();
+                }
+                return;
+            }
             self.try_decide();
         }
     }
 
     /// The answer to the goal sent.
     pub fn handle_goal_response(&mut self, accepted: bool) {
-        let Phase::Sent { decision, state_index, t, .. } = self.phase else { return };
+        let Phase::Sent { decision, state_index, t, goal, .. } = self.phase else { return };
+        self.revision += 1;
         if accepted {
             if let (Some(decision), Some(c)) = (decision, &self.controller) {
                 let telemetry = Box::new(*c.telemetry());
                 self.outputs.push_back(ControllerOutput::Telemetry { t, decision, state_index, telemetry });
             }
-            self.phase = Phase::Running;
+            self.outputs.push_back(ControllerOutput::AwaitResult { goal });
+            self.phase = Phase::Running { goal };
         } else {
             // The action server logged why; decide again a little later.
             self.abandon();
@@ -255,9 +333,10 @@ impl ControllerProtocol {
         match self.phase {
             // The goal never ran: its draws are undone.
             Phase::Sent { .. } => self.abandon(),
-            Phase::Running => {}
+            Phase::Running { .. } => {}
             Phase::Start | Phase::Deciding(_) | Phase::Retry { .. } => return,
         }
+        self.revision += 1;
         self.outputs.push_back(ControllerOutput::Log {
             severity: Severity::Warn,
             message: format!("{why}; deciding again"),
@@ -270,7 +349,7 @@ impl ControllerProtocol {
     /// and the state reached at simulated time `t`. The controller learns
     /// and decides its next move at once.
     pub fn handle_result(&mut self, reward: u32, reached: UavState, t: f64) {
-        if self.phase != Phase::Running {
+        if !self.awaiting_result() {
             return;
         }
         self.now = self.now.max(t);
@@ -298,7 +377,7 @@ impl ControllerProtocol {
         let ready = match self.phase {
             Phase::Start => !self.options.lockstep || self.my_first_turn(),
             Phase::Retry { at } => self.now + 1e-9 >= at,
-            Phase::Deciding(_) | Phase::Sent { .. } | Phase::Running => false,
+            Phase::Deciding(_) | Phase::Sent { .. } | Phase::Running { .. } => false,
         };
         let Some(own) = self.states[self.uav()].filter(|s| ready && s.target.is_none()) else { return };
         let state = self.space.state(own.state_index);
@@ -327,14 +406,35 @@ impl ControllerProtocol {
                 let decision = c.decide(t, &state, &others);
                 self.send(decision.mv, Some(decision), state_index, t);
             }
-            None => self.phase = Phase::Deciding(DecisionRequest { t, state, state_index, others }),
+            None => {
+                self.revision += 1;
+                self.phase = Phase::Deciding(DecisionRequest { t, state, state_index, others });
+            }
         }
     }
 
     fn send(&mut self, mv: Move, decision: Option<Decision>, state_index: u64, t: f64) {
-        self.outputs.push_back(ControllerOutput::SendGoal { mv });
-        self.phase = Phase::Sent { decision, state_index, t };
+        self.goals_sent += 1;
+        let goal = goal_id(self.options.goal_id_nonce, self.uav, self.goals_sent);
+        self.revision += 1;
+        self.outputs.push_back(ControllerOutput::SendGoal { mv, goal });
+        self.phase = Phase::Sent { mv, goal, decision, state_index, t };
     }
+}
+
+/// The id of goal number `n` of `uav`'s controller: a UUID of version 8
+/// (custom, RFC 9562) made of the controller's nonce, its UAV and `n`, so
+/// that a decision made again after a restart sends the goal it sent.
+pub fn goal_id(nonce: u64, uav: usize, n: u64) -> GoalId {
+    let mut id = [0u8; 16];
+    // 48 bits of nonce, the version nibble, 12 bits of UAV; the variant
+    // bits, then 62 bits of goal number.
+    id[..6].copy_from_slice(&nonce.to_be_bytes()[2..]);
+    let uav = (uav as u16) & 0x0fff;
+    id[6..8].copy_from_slice(&(0x8000 | uav).to_be_bytes());
+    id[8..].copy_from_slice(&n.to_be_bytes());
+    id[8] = (id[8] & 0x3f) | 0x80;
+    id
 }
 
 #[cfg(test)]
@@ -393,10 +493,18 @@ mod tests {
         assert!(outputs(&mut a).is_empty());
         a.handle_timeout(0.1);
         let retried = outputs(&mut a);
-        assert_eq!(retried, first, "the refused decision's draws are made again");
+        let mv = |out: &[ControllerOutput]| match out {
+            [ControllerOutput::SendGoal { mv, goal }] => (*mv, *goal),
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(mv(&retried).0, mv(&first).0, "the refused decision's draws are made again");
+        assert_ne!(mv(&retried).1, mv(&first).1, "a goal of its own");
         assert_eq!(a.controller().unwrap().telemetry().decisions, 1);
         a.handle_goal_response(true);
-        assert!(matches!(outputs(&mut a)[..], [ControllerOutput::Telemetry { .. }]));
+        assert!(matches!(
+            outputs(&mut a)[..],
+            [ControllerOutput::Telemetry { .. }, ControllerOutput::AwaitResult { goal }] if goal == mv(&retried).1
+        ));
         assert!(a.awaiting_result());
         // A result: learn and decide again at once.
         let reached = UavState {
@@ -408,7 +516,59 @@ mod tests {
         assert!(matches!(outputs(&mut a)[..], [ControllerOutput::SendGoal { .. }]));
         assert_eq!(a.controller().unwrap().telemetry().rewards, 1);
         // The controller that was never refused made the same first decision.
+        assert_eq!(mv(&outputs(&mut b)), mv(&first));
+    }
+
+    /// A controller written out as a checkpoint and read back, as a node
+    /// restarted at that moment does.
+    fn restarted(c: &ControllerProtocol) -> ControllerProtocol {
+        let mut c: ControllerProtocol = serde_json::from_str(&serde_json::to_string(c).unwrap()).unwrap();
+        c.resume();
+        c
+    }
+
+    #[test]
+    fn a_controller_restarted_from_its_checkpoint_goes_on_as_if_never_stopped() {
+        let reached = |cell: Cell| UavState {
+            waypoint: cell,
+            time_rewards: vec![TimeReward::Available; 3],
+            direction: Direction::None,
+        };
+        let mut a = protocol(0, true);
+        a.handle_state(update(0, Cell::new(0, 1, 0), 0.0, None));
+        a.handle_state(update(1, Cell::new(1, 1, 1), 0.0, None));
+        let first = outputs(&mut a);
+        let ControllerOutput::SendGoal { goal: first_goal, .. } = first[0] else { panic!("{first:?}") };
+        // Stopped with the goal on its way: sent again under its id once
+        // every UAV's state has come again.
+        let mut b = restarted(&a);
+        assert!(outputs(&mut b).is_empty());
+        b.handle_state(update(0, Cell::new(0, 1, 0), 0.0, None));
+        assert!(outputs(&mut b).is_empty(), "UAV 1's state has not come yet");
+        b.handle_state(update(1, Cell::new(1, 1, 1), 0.0, None));
         assert_eq!(outputs(&mut b), first);
+        // Accepted, then stopped while the move runs: the result is asked
+        // for again.
+        for c in [&mut a, &mut b] {
+            c.handle_goal_response(true);
+            let out = outputs(c);
+            assert!(
+                matches!(out[..], [ControllerOutput::Telemetry { .. }, ControllerOutput::AwaitResult { goal }] if goal == first_goal)
+            );
+        }
+        let mut c = restarted(&b);
+        c.handle_state(update(0, Cell::new(0, 1, 0), 0.0, Some(Cell::new(0, 0, 0))));
+        c.handle_state(update(1, Cell::new(1, 1, 1), 0.0, None));
+        assert_eq!(outputs(&mut c), [ControllerOutput::AwaitResult { goal: first_goal }]);
+        // The same learning and the same next decision, draws included.
+        for p in [&mut a, &mut c] {
+            p.handle_result(1, reached(Cell::new(0, 0, 0)), 2.2);
+        }
+        let (next_a, next_c) = (outputs(&mut a), outputs(&mut c));
+        assert!(matches!(next_a[..], [ControllerOutput::SendGoal { goal, .. }] if goal != first_goal));
+        assert_eq!(next_a, next_c);
+        assert_eq!(a.controller(), c.controller(), "Q-table, state dictionary, random stream and counters");
+        assert_eq!(a.revision(), c.revision());
     }
 
     #[test]

@@ -4,10 +4,10 @@
 use perpetua_world::{Grid, Move, StateSpace, UavState};
 use rand::Rng;
 use rustc_hash::FxHashMap;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One state's action q-value pairs, indexed as [`Move::ALL`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ActionValues {
     q: [f64; 6],
     /// Bit i set when `Move::ALL[i]` is in the pruned action list.
@@ -84,7 +84,7 @@ mod move_set {
 }
 
 /// The state dictionary, keyed by the dense state index.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StateDictionary {
     grid: Grid,
     space: StateSpace,

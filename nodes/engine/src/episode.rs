@@ -97,7 +97,6 @@ pub struct Engine {
     /// outside before the action server acknowledges it.
     tick_open: bool,
     failed_moves: u64,
-    goals_sent: u64,
 }
 
 impl Engine {
@@ -158,7 +157,6 @@ impl Engine {
             external: external.is_some(),
             tick_open: false,
             failed_moves: 0,
-            goals_sent: 0,
             spec,
         }
     }
@@ -331,13 +329,12 @@ impl Engine {
 
     fn deliver_controller_output(&mut self, uav: usize, out: ControllerOutput) {
         match out {
-            ControllerOutput::SendGoal { mv } => {
-                self.goals_sent += 1;
-                let mut id = [0u8; 16];
-                id[..8].copy_from_slice(&self.goals_sent.to_le_bytes());
-                let verdict = self.server.handle_goal(uav, id, Ok(MoveGoal::Step(mv)));
+            ControllerOutput::SendGoal { mv, goal } => {
+                let verdict = self.server.handle_goal(uav, goal, Ok(MoveGoal::Step(mv)));
                 self.controllers[uav].handle_goal_response(verdict.accepted);
             }
+            // Results come straight from the server's outputs.
+            ControllerOutput::AwaitResult { .. } => {}
             ControllerOutput::Telemetry { decision, telemetry, .. } => {
                 self.metrics.on_decision(uav, DecisionRecord::new(&decision, &telemetry));
             }

@@ -17,11 +17,12 @@ use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, UavState as UavStateM
 use perpetua_msgs::ros2::action_type_name;
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_world::{Grid, StateSpace, StateUpdate};
-use ros2_client::action::{ActionClientQosPolicies, GoalId};
+use ros2_client::action::{ActionClientQosPolicies, GoalId, SendGoalRequest};
 use ros2_client::action_msgs::GoalStatusEnum;
 use ros2_client::log::LogLevel;
 use ros2_client::ParameterValue as P;
 
+use crate::checkpoint::Checkpoint;
 use crate::graph::{
     latched_qos, point3, seconds, state_of_message, state_topic, stream_qos, uav_topic, EVENT_DEPTH,
 };
@@ -49,6 +50,7 @@ pub fn params() -> Vec<ParamSpec> {
             P::Boolean(false),
             "decide first only once every lower-numbered UAV is moving, as the in-process engine does",
         ),
+        crate::checkpoint::param(),
     ]);
     p
 }
@@ -99,8 +101,30 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let bubbles = config.world.bubbles.len();
     let space = StateSpace::new(&grid, bubbles).expect("checked by the config loader");
     let controller = Controller::new(uav, algorithm, config.agent, &config.world, ros.i64("seed") as u64);
-    let options = ControllerOptions { lockstep, ..ControllerOptions::default() };
+    let options = ControllerOptions { lockstep, goal_id_nonce: nonce(), ..ControllerOptions::default() };
     let mut protocol = ControllerProtocol::new(controller, space.clone(), n, options);
+    let mut checkpoint = match Checkpoint::open::<ControllerProtocol>(&ros, "uav_controller")? {
+        None => None,
+        Some((checkpoint, None)) => Some(checkpoint),
+        Some((checkpoint, Some(saved))) => {
+            let Some(t) = saved.controller().filter(|_| saved.uav() == uav).map(|c| *c.telemetry()) else {
+                anyhow::bail!("checkpoint {} holds no agent of UAV {uav}", checkpoint.path().display());
+            };
+            ros.log(
+                LogLevel::Info,
+                &format!(
+                    "resuming the episode from checkpoint {}: {} decisions, cumulative reward {:.4}, {} states visited",
+                    checkpoint.path().display(),
+                    t.decisions,
+                    t.cumulative_reward,
+                    t.states_visited
+                ),
+            );
+            protocol = saved;
+            protocol.resume();
+            Some(checkpoint)
+        }
+    };
 
     let mut state_subs = Vec::new();
     for j in 0..n {
@@ -113,6 +137,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         ros.publisher::<LearningTelemetry>(&uav_topic(uav, "telemetry"), &latched_qos(EVENT_DEPTH))?;
     let service_qos = stream_qos(10);
     let name = ros.names.name(&uav_topic(uav, "move"))?;
+    let action_name = name.to_string();
     let client: MoveClient = ros.node.create_action_client(
         mapping,
         &name,
@@ -159,14 +184,14 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut states = runtime::indexed_samples(&state_subs);
         let mut clock = runtime::optional_samples(clock_sub.as_ref());
         let mut in_flight = InFlight::None;
+        // A request that gets no answer is asked again, more and more
+        // rarely: the action server may be gone (and come back from its
+        // checkpoint) or the request lost. The server takes a goal it
+        // knows as the one it has, so nothing runs twice; and no wall-clock
+        // deadline ends the episode.
+        let mut silence = Silence { action: action_name.clone(), ..Silence::default() };
         loop {
-            // A goal that gets no answer at all is lost on the way: a
-            // transport failure, not a timeout of the episode's simulated
-            // time.
-            let answer_deadline = match &in_flight {
-                InFlight::Sent { at, .. } => Some(*at + GOAL_ANSWER_TIMEOUT),
-                _ => None,
-            };
+            let ask_again_at = silence.ask_again_at(&in_flight);
             tokio::select! {
                 stop = &mut stop => return stop.end(ros),
                 Some((j, sample)) = states.next() => {
@@ -179,15 +204,13 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     });
                 }
                 answer = in_flight.answer() => match answer {
-                    Answer::Goal { goal, response } => {
+                    Answer::Goal(response) => {
+                        silence.answered(ros);
+                        in_flight = InFlight::None;
                         protocol.handle_goal_response(response.accepted);
-                        in_flight = if response.accepted {
-                            InFlight::Running(Box::pin(client.async_request_result(goal)))
-                        } else {
-                            InFlight::None
-                        };
                     }
                     Answer::Result(result) => {
+                        silence.answered(ros);
                         in_flight = InFlight::None;
                         // The action server publishes another UAV's new
                         // target before it releases the result that lets this
@@ -207,26 +230,26 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         }
                     }
                     Answer::Failed(why) => {
+                        silence.answered(ros);
                         in_flight = InFlight::None;
                         protocol.handle_goal_lost(&why);
                     }
                 },
-                _ = runtime::deadline(answer_deadline) => {
-                    in_flight = InFlight::None;
-                    protocol.handle_goal_lost(&format!(
-                        "no answer to a move goal in {} s of wall time",
-                        GOAL_ANSWER_TIMEOUT.as_secs()
-                    ));
+                _ = runtime::deadline(ask_again_at) => {
+                    silence.asked_again(ros, &in_flight);
+                    in_flight = std::mem::replace(&mut in_flight, InFlight::None).again(&client);
                 }
             }
             while let Some(out) = protocol.poll_output() {
                 match out {
-                    ControllerOutput::SendGoal { mv } => {
-                        let goal = Move_Goal { r#move: mv.name().to_owned(), ..Default::default() };
-                        in_flight = InFlight::Sent {
-                            answer: Box::pin(client.async_send_goal(goal)),
-                            at: tokio::time::Instant::now(),
-                        };
+                    ControllerOutput::SendGoal { mv, goal } => {
+                        silence.asking();
+                        let request = Move_Goal { r#move: mv.name().to_owned(), ..Default::default() };
+                        in_flight = InFlight::Sent { goal, request, answer: None }.again(&client);
+                    }
+                    ControllerOutput::AwaitResult { goal } => {
+                        silence.asking();
+                        in_flight = InFlight::Running { goal, answer: None }.again(&client);
                     }
                     ControllerOutput::Telemetry { t, decision, state_index, telemetry } => {
                         let msg = perpetua_graph::messages::telemetry_message(
@@ -244,18 +267,96 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     ControllerOutput::Log { severity, message } => ros.log_severity(severity, &message),
                 }
             }
+            // Before the goal goes out (futures run when polled): a node
+            // restarted from here sends it again, under its id.
+            if let Some(checkpoint) = &mut checkpoint {
+                checkpoint.write(ros, protocol.revision(), &protocol);
+            }
         }
     })?
 }
 
-/// How long a goal may go without any answer before it counts as lost.
-const GOAL_ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
+/// A number of this process's own, from the standard library's randomly
+/// keyed hasher: the goal ids' nonce.
+fn nonce() -> u64 {
+    use std::hash::{BuildHasher as _, Hasher as _};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u32(std::process::id());
+    h.finish()
+}
+
+fn ros_goal_id(id: perpetua_world::GoalId) -> GoalId {
+    GoalId { uuid: uuid::Uuid::from_bytes(id) }
+}
+
+/// The first wait for an answer before a request is sent again; each
+/// further wait is twice as long, up to [`LONGEST_WAIT`].
+const FIRST_WAIT: Duration = Duration::from_millis(500);
+const LONGEST_WAIT: Duration = Duration::from_secs(4);
+/// Silence longer than this is said on /rosout.
+const SAY_SILENCE_AFTER: Duration = Duration::from_secs(2);
+
+/// How long the action server has been silent, and when to ask again.
+#[derive(Default)]
+struct Silence {
+    /// The action's name, to say whose server is silent.
+    action: String,
+    since: Option<tokio::time::Instant>,
+    wait: Duration,
+    said: bool,
+}
+
+impl Silence {
+    /// A request goes out now.
+    fn asking(&mut self) {
+        self.since = Some(tokio::time::Instant::now());
+        self.wait = FIRST_WAIT;
+    }
+
+    /// When to send the request in flight again, if one is.
+    fn ask_again_at(&self, in_flight: &InFlight) -> Option<tokio::time::Instant> {
+        match in_flight {
+            InFlight::None => None,
+            _ => self.since.map(|s| s + self.wait),
+        }
+    }
+
+    fn asked_again(&mut self, ros: &RosNode, in_flight: &InFlight) {
+        let since = self.since.get_or_insert_with(tokio::time::Instant::now);
+        if !self.said && since.elapsed() >= SAY_SILENCE_AFTER {
+            self.said = true;
+            let what = match in_flight {
+                InFlight::Sent { .. } => "a move goal",
+                _ => "a move result",
+            };
+            ros.log(
+                LogLevel::Warn,
+                &format!(
+                    "the action server of {} has not answered {what} for {:.0} s of wall time; \
+                     waiting for it, asking again",
+                    self.action,
+                    since.elapsed().as_secs_f64()
+                ),
+            );
+        }
+        *since = tokio::time::Instant::now();
+        self.wait = (self.wait * 2).min(LONGEST_WAIT);
+    }
+
+    fn answered(&mut self, ros: &RosNode) {
+        if self.said {
+            ros.log(LogLevel::Info, "the action server answers again");
+        }
+        self.since = None;
+        self.said = false;
+    }
+}
 
 type GoalAnswer<'a> = Pin<
     Box<
         dyn Future<
                 Output = Result<
-                    (GoalId, ros2_client::action::SendGoalResponse),
+                    ros2_client::action::SendGoalResponse,
                     ros2_client::service::CallServiceError<()>,
                 >,
             > + 'a,
@@ -272,29 +373,52 @@ type ResultAnswer<'a> = Pin<
 enum InFlight<'a> {
     /// Nothing sent.
     None,
-    /// The goal was sent at `at`; waiting for its answer.
-    Sent { answer: GoalAnswer<'a>, at: tokio::time::Instant },
+    /// Goal `goal` was sent; waiting for its answer.
+    Sent { goal: perpetua_world::GoalId, request: Move_Goal, answer: Option<GoalAnswer<'a>> },
     /// Accepted; waiting for the result.
-    Running(ResultAnswer<'a>),
+    Running { goal: perpetua_world::GoalId, answer: Option<ResultAnswer<'a>> },
 }
 
 /// What came back for the goal in flight.
 enum Answer {
-    Goal { goal: GoalId, response: ros2_client::action::SendGoalResponse },
+    Goal(ros2_client::action::SendGoalResponse),
     Result(Move_Result),
     Failed(String),
 }
 
-impl InFlight<'_> {
+impl<'a> InFlight<'a> {
+    /// The request in flight, sent (again): a new call in place of the one
+    /// awaited, whose late answer ros2-client drops as not for it.
+    fn again(self, client: &'a MoveClient) -> Self {
+        match self {
+            InFlight::None => InFlight::None,
+            InFlight::Sent { goal, request, .. } => {
+                let call = SendGoalRequest { goal_id: ros_goal_id(goal), goal: request.clone() };
+                let answer: GoalAnswer<'a> = Box::pin(client.goal_client().async_call_service(call));
+                InFlight::Sent { goal, request, answer: Some(answer) }
+            }
+            InFlight::Running { goal, .. } => {
+                let answer: ResultAnswer<'a> = Box::pin(client.async_request_result(ros_goal_id(goal)));
+                InFlight::Running { goal, answer: Some(answer) }
+            }
+        }
+    }
+
     /// The next answer; pending for ever when nothing is in flight.
     async fn answer(&mut self) -> Answer {
         match self {
-            InFlight::None => std::future::pending().await,
-            InFlight::Sent { answer, .. } => match answer.await {
-                Ok((goal, response)) => Answer::Goal { goal, response },
+            InFlight::None | InFlight::Sent { answer: None, .. } | InFlight::Running { answer: None, .. } => {
+                std::future::pending().await
+            }
+            InFlight::Sent { answer: Some(answer), .. } => match answer.await {
+                Ok(response) => Answer::Goal(response),
                 Err(e) => Answer::Failed(format!("sending a move goal failed: {e:?}")),
             },
-            InFlight::Running(result) => match result.await {
+            InFlight::Running { goal, answer: Some(result) } => match result.await {
+                Ok((GoalStatusEnum::Unknown, _)) => Answer::Failed(format!(
+                    "the action server does not know the running goal {} (restarted without its checkpoint?)",
+                    ros_goal_id(*goal).uuid
+                )),
                 Ok((_status, result)) => Answer::Result(result),
                 Err(e) => Answer::Failed(format!("reading a move result failed: {e:?}")),
             },

@@ -10,6 +10,7 @@
 pub mod action_server_node;
 pub mod bag_nodes;
 pub mod bench;
+pub mod checkpoint;
 pub mod controller_node;
 pub mod graph;
 pub mod observer;

@@ -80,12 +80,19 @@ impl EpisodeWatcher {
     pub fn poll(&mut self) -> bool {
         let mut any = false;
         for u in 0..self.telemetry.len() {
+            // A controller restarted from its checkpoint may publish a
+            // decision's telemetry again, and a restarted action server a
+            // pop's message: each is counted once, by its number.
             while let Ok(Some((m, _))) = self.telemetry[u].take() {
-                self.seen_telemetry[u].push(m);
+                if self.seen_telemetry[u].last().is_none_or(|l| m.decisions > l.decisions) {
+                    self.seen_telemetry[u].push(m);
+                }
                 any = true;
             }
             while let Ok(Some((m, _))) = self.rewards[u].take() {
-                self.seen_rewards[u].push(m);
+                if self.seen_rewards[u].last().is_none_or(|l| m.total > l.total) {
+                    self.seen_rewards[u].push(m);
+                }
                 any = true;
             }
             while let Ok(Some((m, _))) = self.states[u].take() {

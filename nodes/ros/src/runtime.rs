@@ -509,6 +509,11 @@ impl RosNode {
         self.parameter_sets.take().expect("parameter_sets is taken once")
     }
 
+    /// Every parameter's value at start.
+    pub fn start_values(&self) -> &BTreeMap<String, ParameterValue> {
+        &self.declared
+    }
+
     /// A parameter's current value (as set at start or through the
     /// parameter services), in its declared type.
     pub fn param(&self, name: &str) -> ParameterValue {

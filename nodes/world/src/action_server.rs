@@ -97,7 +97,7 @@ impl MoveResult {
 }
 
 /// What the planner knows of another UAV: where it is and where it goes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct OtherUav {
     /// Its id.
     pub uav: usize,

@@ -46,7 +46,7 @@ pub enum GoalStatus {
 }
 
 /// Log severity of a message the protocol asks its node to log.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Severity {
     /// Information.
     Info,
@@ -152,7 +152,7 @@ pub struct CancelAnswer {
 
 /// A UAV's state as its state topic carries it, and as a controller needs
 /// it: the way-point, the 7-field state's dense index and the move target.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StateUpdate {
     /// The UAV.
     pub uav: usize,
@@ -566,7 +566,15 @@ impl ActionServerProtocol {
 
     /// A goal for `uav`'s move action: `goal` is the request as read (or why
     /// it could not be). Accepted goals start at once.
+    ///
+    /// A goal whose id the server already has (executing or ended) is that
+    /// goal, sent again by a client that restarted not knowing whether it
+    /// came: accepted again, with the stamp of its first acceptance, and
+    /// nothing else happens.
     pub fn handle_goal(&mut self, uav: usize, id: GoalId, goal: Result<MoveGoal, String>) -> GoalVerdict {
+        if let Some(known) = (uav < self.uav_count()).then(|| self.goal(uav, id)).flatten() {
+            return GoalVerdict { accepted: true, stamp_ns: known.accepted_ns };
+        }
         let stamp_ns = ns(self.now.max(0.0));
         let verdict = if uav >= self.uav_count() {
             Err(format!("there is no UAV {uav}"))
@@ -857,6 +865,27 @@ mod tests {
         ));
         assert!(has(&out, |o| matches!(o, ServerOutput::Statuses { uav: 0 })));
         assert!(!s.handle_goal(0, DOWN, Ok(MoveGoal::Step(Move::MoveDown))).accepted, "already moving");
+    }
+
+    #[test]
+    fn a_goal_sent_again_under_its_id_is_the_goal_the_server_has() {
+        let mut s = server(1, false);
+        tick(&mut s, 0.0, &[p(-2.0, 1.0, 2.0)]);
+        let first = s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp)));
+        outputs(&mut s);
+        tick(&mut s, 1.0, &[p(-2.0, 1.0, 2.5)]);
+        // A client restarted not knowing whether its goal came: the same
+        // answer, and the move is not started again.
+        assert_eq!(s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp))), first);
+        assert!(outputs(&mut s).is_empty());
+        tick(&mut s, 2.2, &[p(-2.0, 1.0, 2.95)]);
+        assert_eq!(s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveUp))), first, "ended, still known");
+        assert!(outputs(&mut s).is_empty());
+        assert!(
+            matches!(s.handle_result_request(0, UP), ResultAnswer::Ended(g) if g.status == GoalStatus::Succeeded)
+        );
+        assert!(s.handle_goal(0, DOWN, Ok(MoveGoal::Step(Move::MoveDown))).accepted, "a new goal");
+        assert!(!s.handle_goal(3, UP, Ok(MoveGoal::Step(Move::MoveUp))).accepted, "no UAV 3");
     }
 
     #[test]

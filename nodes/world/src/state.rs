@@ -123,7 +123,7 @@ pub struct UavState {
 
 /// The dense numbering of states for a grid and a bubble count:
 /// index = (pos * 3^M + tcode) * 5 + direction.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StateSpace {
     grid: Grid,
     bubbles: u32,

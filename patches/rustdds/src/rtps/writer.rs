@@ -44,7 +44,7 @@ use crate::{
     cache_change::CacheChange,
     duration::Duration,
     entity::RTPSEntity,
-    guid::{EntityId, GuidPrefix, GUID},
+    guid::{EntityId, EntityKind, GuidPrefix, GUID},
     locator::Locator,
     sequence_number::{FragmentNumber, SequenceNumber},
     time::Timestamp,
@@ -2102,6 +2102,17 @@ impl Writer {
           // before matching with this reader. Therefore we set the reader as pending GAP
           // for all existing sequence numbers
           new_proxy.set_pending_gap_up_to(self.send_buffer.last_change_sequence_number());
+        } else if let (Some(History::KeepLast { depth }), EntityKind::WRITER_NO_KEY_USER_DEFINED) =
+          (self.qos_policies.history, self.my_guid.entity_id.entity_kind)
+        {
+          // perpetua: a late-joining reader of a TRANSIENT_LOCAL, KEEP_LAST(depth)
+          // writer of a keyless topic (one instance) gets the last `depth` samples,
+          // as HISTORY says, not every sample still held for slower readers.
+          let last = self.send_buffer.last_change_sequence_number();
+          let older = last - SequenceNumber::from(i64::from(depth.max(1)));
+          if older >= SequenceNumber::new(1) {
+            new_proxy.set_pending_gap_up_to(older);
+          }
         }
         new_proxy.resolve_send_route(
           &self.interface_observations.borrow(),
