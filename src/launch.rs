@@ -290,7 +290,7 @@ pub(crate) fn spawn(
 }
 
 /// The nodes that keep a checkpoint (by name prefix).
-const CHECKPOINTED: [&str; 1] = ["uav_controller"];
+const CHECKPOINTED: [&str; 3] = ["uav_controller", "action_server", "physics"];
 
 /// A node that dies this often within [`RESPAWN_WINDOW`] is not started
 /// again: it is failing, not being killed.

@@ -34,10 +34,12 @@ fn exit_status(p: &mut Process, secs: u64) -> std::process::ExitStatus {
 
 #[test]
 fn a_node_leaves_the_graph_at_once_on_sigterm_and_on_sigint_even_if_it_started_ignoring_it() {
-    for (k, (signal, ignore_sigint)) in
-        [(libc::SIGTERM, false), (libc::SIGINT, false), (libc::SIGINT, true)].into_iter().enumerate()
+    for (signal, ignore_sigint) in
+        [(libc::SIGTERM, false), (libc::SIGINT, false), (libc::SIGINT, true)].into_iter()
     {
-        let d = domain(k as u16);
+        // One domain for the three rounds, one after another: each round waits
+        // for its node to have left the graph.
+        let d = domain(0);
         let observer = test_node(d, "observer");
         // The physics in lockstep publishes nothing until the action
         // server's readers come, but its publishers are in the graph.
@@ -231,4 +233,192 @@ fn in_lockstep_an_episode_whose_controllers_were_killed_and_restarted_is_the_uni
         assert_eq!(a, b, "timeseries.csv line {}", i + 1);
     }
     assert_eq!(a.lines().count(), b.lines().count());
+}
+
+/// What an observer of one UAV's topics saw: telemetry and reward messages,
+/// each counted once (a restarted node may publish its last one again).
+#[derive(Default)]
+struct Seen {
+    telemetry: Vec<perpetua_msgs::perpetua_msgs::msg::LearningTelemetry>,
+    rewards: Vec<perpetua_msgs::perpetua_msgs::msg::RewardCollected>,
+    repeated_telemetry: usize,
+    repeated_rewards: usize,
+}
+
+fn stamp(t: &perpetua_msgs::builtin_interfaces::msg::Time) -> f64 {
+    f64::from(t.sec) + f64::from(t.nanosec) * 1e-9
+}
+
+impl Seen {
+    /// Conservation (issue 12): every pop's message came (totals 1, 2, ...
+    /// without a gap), and the rewards the controller learned from plus
+    /// those of its move still in flight (pops after its last decision)
+    /// are the server's total. Returns (total, in flight).
+    fn conserved(&self, uav: usize) -> (u32, u32) {
+        let totals: Vec<u32> = self.rewards.iter().map(|r| r.total).collect();
+        let total = totals.last().copied().unwrap_or(0);
+        assert_eq!(totals, (1..=total).collect::<Vec<_>>(), "UAV {uav}: a pop's message is missing");
+        let last = self.telemetry.last().expect("decisions");
+        let decided_at = stamp(&last.header.stamp);
+        let in_flight = self.rewards.iter().filter(|r| stamp(&r.header.stamp) > decided_at).count() as u32;
+        assert_eq!(
+            last.pops + in_flight,
+            total,
+            "UAV {uav}: learned from {} rewards, {in_flight} in flight, the server credited {total}",
+            last.pops
+        );
+        (total, in_flight)
+    }
+}
+
+/// Runs `perpetua launch --respawn` at real-time factor `rtf` for
+/// `duration` simulated seconds, with `faults` (simulated time, node,
+/// SIGSTOP for 5 s or SIGKILL) in turn; after each, the episode must go on
+/// where it was (its clock not back, both UAVs deciding again with their
+/// counts going on); at the end, every reward conserved and every
+/// decision's telemetry there once.
+fn run_with_faults(d: u16, rtf: &str, duration: f64, faults: &[(f64, &str, bool)]) {
+    use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, RewardCollected};
+    use perpetua_msgs::rosgraph_msgs::msg::Clock;
+    let mut observer = test_node(d, "fault_observer");
+    let telemetry: Vec<_> = (0..2)
+        .map(|u| subscribe_all::<LearningTelemetry>(&mut observer, &format!("/uav_{u}/telemetry")))
+        .collect();
+    let rewards: Vec<_> = (0..2)
+        .map(|u| subscribe_all::<RewardCollected>(&mut observer, &format!("/uav{u}_reward_collected")))
+        .collect();
+    let clock_type = perpetua_msgs::ros2::message_type_name::<Clock>();
+    let clock_topic =
+        observer.create_topic(&common::name("/clock"), clock_type, &common::volatile(10)).unwrap();
+    let clock = observer.create_subscription::<Clock>(&clock_topic, Some(common::volatile(10))).unwrap();
+    let duration_arg = format!("{duration:?}");
+    let mut launch =
+        start(d, &["launch", "--respawn", "--rtf", rtf, "--duration", &duration_arg, "--no-record"]);
+    let pid = launch.0.id();
+    let mut seen = [Seen::default(), Seen::default()];
+    let mut t = 0.0f64;
+    let poll = |seen: &mut [Seen; 2], t: &mut f64| {
+        for u in 0..2 {
+            while let Ok(Some((m, _))) = telemetry[u].take() {
+                let s = &mut seen[u];
+                if s.telemetry.last().is_none_or(|l| m.decisions > l.decisions) {
+                    s.telemetry.push(m);
+                } else {
+                    s.repeated_telemetry += 1;
+                }
+            }
+            while let Ok(Some((m, _))) = rewards[u].take() {
+                let s = &mut seen[u];
+                if s.rewards.last().is_none_or(|l| m.total > l.total) {
+                    s.rewards.push(m);
+                } else {
+                    s.repeated_rewards += 1;
+                }
+            }
+        }
+        while let Ok(Some((c, _))) = clock.take() {
+            *t = t.max(stamp(&c.clock));
+        }
+    };
+    for &(at, node, stop) in faults {
+        let needle = format!("__node:={node}");
+        let target = until(&format!("t = {at} s and {node}"), 90, || {
+            poll(&mut seen, &mut t);
+            (t >= at).then(|| children_with(pid, &needle)).filter(|c| c.len() == 1)
+        })[0];
+        let decisions_before: Vec<u64> =
+            seen.iter().map(|s| s.telemetry.last().map_or(0, |m| m.decisions)).collect();
+        if stop {
+            unsafe { libc::kill(target, libc::SIGSTOP) };
+            let stopped = Instant::now();
+            while stopped.elapsed() < Duration::from_secs(5) {
+                poll(&mut seen, &mut t);
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            unsafe { libc::kill(target, libc::SIGCONT) };
+        } else {
+            unsafe { libc::kill(target, libc::SIGKILL) };
+            until(&format!("{node} started again"), 30, || {
+                poll(&mut seen, &mut t);
+                let now = children_with(pid, &needle);
+                (now.len() == 1 && now[0] != target).then_some(())
+            });
+        }
+        // The episode goes on where it was: simulated time did not start
+        // again from 0, and both UAVs decide again, their counts going on.
+        let t_then = t;
+        let resumed = until(&format!("both UAVs deciding again after {node}"), 60, || {
+            poll(&mut seen, &mut t);
+            let decisions: Vec<u64> =
+                seen.iter().map(|s| s.telemetry.last().map_or(0, |m| m.decisions)).collect();
+            (decisions.iter().zip(&decisions_before).all(|(now, then)| now > then)).then_some(decisions)
+        });
+        assert!(t >= t_then, "{node}: the clock went back from {t_then} to {t}");
+        let what = if stop { "SIGSTOP, 5 s" } else { "SIGKILL" };
+        eprintln!("{what} of {node} at t = {at} s: at t = {t:.2} s decisions {resumed:?}");
+    }
+    // Polled all along: a reader left alone for seconds loses samples.
+    let status = until("the end of the episode", 120, || {
+        poll(&mut seen, &mut t);
+        launch.0.try_wait().unwrap()
+    });
+    assert!(status.success(), "the launch with its faults: {status:?}");
+    poll(&mut seen, &mut t);
+    assert!(t >= duration - 0.1, "the episode ran to its end: t = {t}");
+    for (u, s) in seen.iter().enumerate() {
+        let (total, in_flight) = s.conserved(u);
+        eprintln!(
+            "UAV {u}: {total} pops, {in_flight} in flight at the end; {} decisions; seen again: {} telemetry, {} rewards",
+            s.telemetry.len(),
+            s.repeated_telemetry,
+            s.repeated_rewards
+        );
+        // Decisions counted on through the restarts: one message each.
+        let counts: Vec<u64> = s.telemetry.iter().map(|m| m.decisions).collect();
+        assert_eq!(
+            counts,
+            (1..=counts.len() as u64).collect::<Vec<_>>(),
+            "UAV {u}: a decision's telemetry is missing"
+        );
+    }
+}
+
+#[test]
+fn each_node_killed_or_stopped_in_turn_goes_on_with_the_episode_and_every_reward_counted() {
+    // SIGSTOP of a controller for 5 s (20 s of simulated time go by), then
+    // SIGKILL of the other controller, of the action server and of the
+    // physics, each started again by the launcher.
+    let faults = [
+        (5.0, "uav_controller_1", true),
+        (30.0, "uav_controller_0", false),
+        (42.0, "action_server", false),
+        (54.0, "physics", false),
+    ];
+    run_with_faults(domain(3), "4", 80.0, &faults);
+}
+
+#[test]
+fn a_chaos_run_of_ten_random_kills_in_one_episode_loses_nothing() {
+    // Random nodes at random times, from a seed that is printed: a failure
+    // is run again with the same faults.
+    let seed: u64 = std::env::var("PERPETUA_CHAOS_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(12);
+    let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut next = move || {
+        // xorshift64*
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        x.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    };
+    let nodes = ["uav_controller_0", "uav_controller_1", "action_server", "physics"];
+    let mut at = 4.0;
+    let faults: Vec<(f64, &str, bool)> = (0..10)
+        .map(|_| {
+            at += 6.0 + (next() % 600) as f64 / 100.0;
+            at = (at * 100.0_f64).round() / 100.0;
+            (at, nodes[(next() % 4) as usize], false)
+        })
+        .collect();
+    eprintln!("chaos seed {seed}: {faults:?}");
+    run_with_faults(domain(1), "4", at + 20.0, &faults);
 }

@@ -136,10 +136,10 @@ pub fn markers(world: &World, positions: &[Point3<f64>], t: f64) -> MarkerArray 
 }
 
 /// The reward message of a pop; `total`: the UAV's pops so far, this one included.
-pub fn reward_message(server: &ActionServerProtocol, pop: &Pop, total: u32) -> RewardCollected {
+pub fn reward_message(server: &ActionServerProtocol, pop: &Pop, total: u32, t: f64) -> RewardCollected {
     let b = &server.core().world().bubbles()[pop.bubble];
     RewardCollected {
-        header: header(server.now()),
+        header: header(t),
         uav_id: pop.uav as u32,
         bubble_name: b.name.clone(),
         bubble_position: point(&b.position),

@@ -115,8 +115,8 @@ impl EpisodeObserver for BagRecorder {
                 let m = published_state_message(server, *uav);
                 self.put(uav_topic_index(*uav, STATE), t, &m);
             }
-            ServerOutput::Reward { pop, total } => {
-                let m = reward_message(server, pop, *total);
+            ServerOutput::Reward { pop, total, t: at } => {
+                let m = reward_message(server, pop, *total, *at);
                 self.put(uav_topic_index(pop.uav, REWARD), t, &m);
             }
             ServerOutput::Bubbles => {

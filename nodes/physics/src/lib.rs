@@ -56,7 +56,7 @@ impl PhysicsParams {
 }
 
 /// One UAV's dynamic state.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Body {
     /// Position, m.
     pub position: Point3<f64>,
@@ -92,7 +92,7 @@ impl Body {
 }
 
 /// The physics of every UAV, each with its own seeded noise stream.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PhysicsSim {
     params: PhysicsParams,
     bodies: Vec<Body>,

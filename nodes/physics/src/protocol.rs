@@ -14,7 +14,7 @@ use nalgebra::Point3;
 use crate::PhysicsSim;
 
 /// What sets the pace of the ticks.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Pacing {
     /// `factor` simulated seconds per second of the driving clock; 0: as
     /// fast as the driver calls [`PhysicsProtocol::handle_timeout`].
@@ -87,14 +87,18 @@ const MOVE_END_SLACK: f64 = 1e-6;
 /// how far it runs past the last acknowledged tick, so that a reader keeping
 /// the last few poses loses none. A cancel from outside the graph takes
 /// effect up to `window` ticks later than in per-tick lockstep.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunAhead {
     /// At most this many ticks past the last acknowledged one (at least 1).
     pub window: u64,
 }
 
 /// The physics node's logic: the simulation, its pacing and its duration.
-#[derive(Debug, Clone)]
+///
+/// It serialises (serde) to what a restarted node needs to go on: the
+/// UAVs' poses and velocities, their noise streams, the simulated time and
+/// the lockstep window; after reading one back, call [`Self::resume`].
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct PhysicsProtocol {
     sim: PhysicsSim,
     pacing: Pacing,
@@ -113,6 +117,7 @@ pub struct PhysicsProtocol {
     run_ahead: Option<RunAhead>,
     moves: Vec<Option<(Point3<f64>, f64)>>,
     acked_tick: Option<u64>,
+    #[serde(skip)]
     outputs: VecDeque<PhysicsOutput>,
 }
 
@@ -155,6 +160,22 @@ impl PhysicsProtocol {
         self.publish_tick();
     }
 
+    /// Goes on after a restart from a checkpoint, the driving clock now
+    /// reading `now`: the current tick is published again (the action
+    /// server takes a tick it had as one it had), and real-time pacing
+    /// counts from it.
+    pub fn resume(&mut self, now: f64) {
+        self.paced_from = (now, self.sim.tick());
+        if self.started && !self.finished {
+            self.outputs.push_back(PhysicsOutput::Tick { tick: self.sim.tick(), t: self.sim.time() });
+        }
+    }
+
+    /// Whether the first tick was published.
+    pub fn is_started(&self) -> bool {
+        self.started
+    }
+
     /// The simulation.
     pub fn sim(&self) -> &PhysicsSim {
         &self.sim
@@ -179,10 +200,13 @@ impl PhysicsProtocol {
     }
 
     /// In lockstep, the simulated time of the tick still waiting for its
-    /// acknowledgement: a driver whose transport can lose the first
-    /// samples after discovery publishes it again.
+    /// acknowledgement, or (running ahead) of the last tick when the window
+    /// is full: a driver whose transport can lose samples (the first after
+    /// discovery, those to an action server that died) publishes it again;
+    /// its acknowledgement moves the whole window.
     pub fn unacknowledged(&self) -> Option<f64> {
-        (self.pacing == Pacing::Lockstep && self.awaiting_ack).then(|| self.sim.time())
+        let window_full = self.run_ahead.is_some() && self.started && !self.finished && !self.may_run_ahead();
+        (self.pacing == Pacing::Lockstep && (self.awaiting_ack || window_full)).then(|| self.sim.time())
     }
 
     /// A setpoint as the action server sends it with a move: the way-point
@@ -451,7 +475,8 @@ mod tests {
         p.handle_tick_ack(0.0);
         assert_eq!(run_while_due(&mut p), 4);
         assert_eq!(p.sim().tick(), 4);
-        assert_eq!(p.unacknowledged(), None, "nothing to acknowledge again: only the window is full");
+        // The window is full: its last tick is the one to send again.
+        assert_eq!(p.unacknowledged(), Some(p.time()));
         p.handle_tick_ack(0.04);
         assert_eq!(run_while_due(&mut p), 2);
         // An acknowledgement of a tick not yet integrated moves nothing.

@@ -8,7 +8,7 @@
 use std::collections::HashMap;
 use std::time::Duration;
 
-use anyhow::anyhow;
+use anyhow::{anyhow, bail};
 use futures::StreamExt as _;
 use perpetua_graph::messages;
 use perpetua_msgs::geometry_msgs::msg::{PointStamped, PoseStamped};
@@ -29,6 +29,7 @@ use ros2_client::action_msgs::{GoalInfo, GoalStatus as GoalStatusMsg, GoalStatus
 use ros2_client::log::LogLevel;
 use ros2_client::{ParameterValue as P, RmwRequestId};
 
+use crate::checkpoint::Checkpoint;
 use crate::graph::{
     header, latched_qos, point, point3, reward_topic, seconds, state_message, state_topic, stream_qos, time,
     uav_topic, EVENT_DEPTH,
@@ -58,6 +59,7 @@ pub fn params() -> Vec<ParamSpec> {
             P::Boolean(false),
             "acknowledge each tick on tick_ack once the laws ran and every UAV whose move ended has its next goal",
         ),
+        crate::checkpoint::param(),
     ]);
     p
 }
@@ -139,10 +141,10 @@ fn publish_outputs(
                 "publishing a state",
                 out.states[uav].publish(messages::published_state_message(protocol, uav)),
             ),
-            ServerOutput::Reward { pop, total } => logged(
+            ServerOutput::Reward { pop, total, t } => logged(
                 ros,
                 "publishing a reward",
-                out.rewards[pop.uav].publish(messages::reward_message(protocol, &pop, total)),
+                out.rewards[pop.uav].publish(messages::reward_message(protocol, &pop, total, t)),
             ),
             ServerOutput::Bubbles => logged(
                 ros,
@@ -209,6 +211,28 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         lockstep: matches!(ros.param("lockstep"), P::Boolean(true)),
     };
     let mut protocol = ActionServerProtocol::new(&config.world, config.move_params(), n, options);
+    let mut checkpoint = match Checkpoint::open::<ActionServerProtocol>(&ros, "action_server")? {
+        None => None,
+        Some((checkpoint, None)) => Some(checkpoint),
+        Some((checkpoint, Some(saved))) => {
+            if saved.uav_count() != n {
+                bail!("checkpoint {} holds {} UAVs, not {n}", checkpoint.path().display(), saved.uav_count());
+            }
+            let pops = saved.core().pops().to_vec();
+            ros.log(
+                LogLevel::Info,
+                &format!(
+                    "resuming the episode from checkpoint {} at t = {:.2} s: pops {pops:?}, {} bubbles available",
+                    checkpoint.path().display(),
+                    saved.now().max(0.0),
+                    saved.core().world().bubbles().iter().filter(|b| b.available).count()
+                ),
+            );
+            protocol = saved;
+            protocol.resume();
+            Some(checkpoint)
+        }
+    };
 
     let mut pose_subs = Vec::new();
     let service_qos = stream_qos(10);
@@ -282,10 +306,18 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut waiting_report = tokio::time::interval(Duration::from_secs(5));
         waiting_report.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let mut waited_for = None;
+        let mut silence_report = tokio::time::interval(Duration::from_secs(1));
+        silence_report.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut last_pose = tokio::time::Instant::now();
+        let mut said_no_poses = false;
         loop {
             tokio::select! {
                 stop = &mut stop => return stop.end(ros),
                 Some((uav, sample)) = poses.next() => {
+                    last_pose = tokio::time::Instant::now();
+                    if std::mem::take(&mut said_no_poses) {
+                        ros.log(LogLevel::Info, "poses from the physics again");
+                    }
                     ros.accept_sample(sample, format_args!("pose of UAV {uav}"), |pose| {
                         protocol.handle_pose(uav, seconds(&pose.header.stamp), point3(&pose.pose.position))
                     });
@@ -298,6 +330,11 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                             point3(&request.goal.target),
                         );
                         let verdict = protocol.handle_goal(uav, goal_id(request.goal_id), goal);
+                        // Kept before it is answered: a server restarted
+                        // after the answer knows the goal it accepted.
+                        if let Some(c) = &mut checkpoint {
+                            c.write(ros, protocol.revision(), &protocol);
+                        }
                         let response =
                             SendGoalResponse { accepted: verdict.accepted, stamp: stamp(verdict.stamp_ns) };
                         logged(ros, "answering a move goal", out.moves[uav].send_goal_response(req_id, response));
@@ -359,13 +396,35 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     }
                     Err(e) => ros.log_dropped("/add_model request", format_args!("{e:?}")),
                 },
+                // The physics gone (or paused) while no goal is awaited: said
+                // once, and the server waits; it publishes nothing meanwhile.
+                _ = silence_report.tick(), if !said_no_poses && protocol.now() >= 0.0 && protocol.waiting_for_goals().is_none() => {
+                    if last_pose.elapsed() >= Duration::from_secs(2) {
+                        said_no_poses = true;
+                        ros.log(
+                            LogLevel::Warn,
+                            &format!(
+                                "no pose from the physics for {:.0} s of wall time; waiting for it",
+                                last_pose.elapsed().as_secs_f64()
+                            ),
+                        );
+                    }
+                }
                 _ = waiting_report.tick(), if protocol.waiting_for_goals().is_some() => {
                     let w = protocol.waiting_for_goals();
                     if let Some((t, uav)) = w.filter(|_| w == waited_for) {
-                        ros.log(LogLevel::Warn, &format!("lockstep: waiting for UAV {uav}'s next goal at t = {t:.2} s"));
+                        ros.log(
+                            LogLevel::Warn,
+                            &format!("lockstep: waiting for UAV {uav}'s next goal at t = {t:.2} s, from its controller"),
+                        );
                     }
                     waited_for = w;
                 }
+            }
+            // Before what it changed goes out: the pops published, the
+            // results sent and the ticks acknowledged are all in it.
+            if let Some(c) = &mut checkpoint {
+                c.write(ros, protocol.revision(), &protocol);
             }
             publish_outputs(ros, &mut protocol, &out, &mut waiting_results);
         }

@@ -17,6 +17,7 @@ use ros2_client::log::LogLevel;
 use ros2_client::ros2::WriteError;
 use ros2_client::ParameterValue as P;
 
+use crate::checkpoint::Checkpoint;
 use crate::graph::{latched_qos, point3, seconds, stream_qos, time, uav_topic};
 use crate::runtime::{self, Allowed, ParamSpec, RosNode};
 use crate::{config_params, load_config};
@@ -72,6 +73,7 @@ pub fn params() -> Vec<ParamSpec> {
             P::Boolean(false),
             "step to tick n+1 only after the action server acknowledged tick n on tick_ack (as fast as the graph can)",
         ),
+        crate::checkpoint::param(),
     ]);
     p
 }
@@ -127,6 +129,36 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut protocol = PhysicsProtocol::new(sim, pacing, ros.f64("duration_s"));
     if lockstep {
         protocol.set_run_ahead(RunAhead { window: LOCKSTEP_WINDOW });
+    }
+    let mut checkpoint = match Checkpoint::open::<PhysicsProtocol>(&ros, "physics")? {
+        None => None,
+        Some((checkpoint, None)) => Some(checkpoint),
+        Some((checkpoint, Some(saved))) => {
+            if saved.positions().len() != n {
+                bail!(
+                    "checkpoint {} holds {} UAVs, not {n}",
+                    checkpoint.path().display(),
+                    saved.positions().len()
+                );
+            }
+            ros.log(
+                LogLevel::Info,
+                &format!(
+                    "resuming the episode from checkpoint {} at t = {:.2} s",
+                    checkpoint.path().display(),
+                    saved.time()
+                ),
+            );
+            protocol = saved;
+            Some(checkpoint)
+        }
+    };
+    if protocol.is_finished() {
+        ros.log(
+            LogLevel::Info,
+            &format!("episode over at t = {:.2} s (as the checkpoint says)", protocol.time()),
+        );
+        return Ok(());
     }
 
     // The node publishes /clock, or follows one published elsewhere.
@@ -187,10 +219,19 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         }
         let start = tokio::time::Instant::now();
         let now = || start.elapsed().as_secs_f64();
-        protocol.start(now());
+        if protocol.is_started() {
+            protocol.resume(now());
+        } else {
+            protocol.start(now());
+        }
         if publish(&mut protocol)? {
             return Ok(());
         }
+        // Written at most this often (a tick can take microseconds): a
+        // restart goes on from at most this much wall time back, and the
+        // action server passes over the ticks it had.
+        const CHECKPOINT_PERIOD: Duration = Duration::from_millis(50);
+        let mut checkpointed = tokio::time::Instant::now() - CHECKPOINT_PERIOD;
         let mut setpoints = runtime::indexed_samples(&setpoint_subs);
         let mut acks = ack_sub.async_stream().boxed_local();
         let mut clock = runtime::optional_samples(clock_sub.as_ref());
@@ -202,6 +243,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut resend_gap = FIRST_RESEND;
         let mut resend_at = tokio::time::Instant::now() + resend_gap;
         let mut rtf_seen = rtf;
+        // Since when the action server has not acknowledged the tick.
+        let mut unanswered_since: Option<tokio::time::Instant> = None;
+        let mut said_silence = false;
+        const SAY_SILENCE_AFTER: Duration = Duration::from_secs(2);
         loop {
             let due = protocol.poll_timeout().map(|due| start + Duration::from_secs_f64(due.max(0.0)));
             let resend = protocol.unacknowledged().map(|_| resend_at);
@@ -220,6 +265,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         protocol.handle_tick_ack(seconds(&a.clock));
                         Ok(())
                     });
+                    unanswered_since = None;
+                    if std::mem::take(&mut said_silence) {
+                        ros.log(LogLevel::Info, "the action server acknowledges ticks again");
+                    }
                     resend_gap = FIRST_RESEND;
                     resend_at = tokio::time::Instant::now() + resend_gap;
                 }
@@ -244,13 +293,34 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 _ = runtime::deadline(due) => protocol.handle_timeout(now()),
                 _ = runtime::deadline(resend) => {
                     if let Some(t) = protocol.unacknowledged() {
+                        // Said once per silence: the action server is gone
+                        // (it resumes from its checkpoint when started again).
+                        let since = *unanswered_since.get_or_insert_with(|| resend_at - resend_gap);
+                        if !said_silence && since.elapsed() >= SAY_SILENCE_AFTER {
+                            said_silence = true;
+                            ros.log(
+                                LogLevel::Warn,
+                                &format!(
+                                    "tick t = {t:.2} s not acknowledged for {:.0} s of wall time (the action server is \
+                                     gone, or waits for a goal); waiting, publishing the tick again",
+                                    since.elapsed().as_secs_f64()
+                                ),
+                            );
+                        }
                         publish_poses(&protocol, t)?;
                     }
                     resend_gap = (resend_gap * 2).min(Duration::from_millis(3200));
                     resend_at = tokio::time::Instant::now() + resend_gap;
                 }
             }
-            if publish(&mut protocol).context("publishing the tick")? {
+            let over = publish(&mut protocol).context("publishing the tick")?;
+            if let Some(c) =
+                checkpoint.as_mut().filter(|_| over || checkpointed.elapsed() >= CHECKPOINT_PERIOD)
+            {
+                c.write(&ros, protocol.sim().tick() * 2 + u64::from(over), &protocol);
+                checkpointed = tokio::time::Instant::now();
+            }
+            if over {
                 return Ok(());
             }
         }

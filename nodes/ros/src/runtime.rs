@@ -209,11 +209,21 @@ pub fn domain_id_from_env() -> anyhow::Result<u16> {
     }
 }
 
+/// How often a node announces itself on discovery (SPDP); its lease is
+/// five times this.
+pub const SPDP_PERIOD: std::time::Duration = std::time::Duration::from_millis(1500);
+
 /// A DDS context on the environment's domain, bound to loopback unless
 /// the discovery range is SUBNET.
 pub fn context() -> anyhow::Result<Context> {
     let domain = domain_id_from_env()?;
-    let builder = DomainParticipantBuilder::new(domain);
+    // A node that dies without a word (SIGKILL) holds back its peers'
+    // reliable writers to its readers until its lease runs out: announced
+    // every 1.5 s, with a lease of 7.5 s, where RustDDS's own would be 50 s
+    // (Fast DDS's 20 s). Longer than a pause of a few seconds (SIGSTOP, a
+    // loaded machine): a participant dropped by its peers and found again
+    // does not get its service requests through in RustDDS 0.15 (issue 12).
+    let builder = DomainParticipantBuilder::new(domain).spdp_period(SPDP_PERIOD);
     let builder = match DiscoveryRange::from_env()? {
         DiscoveryRange::Localhost => builder.with_only_networks([Ipv4Addr::LOCALHOST]),
         DiscoveryRange::Subnet => builder,

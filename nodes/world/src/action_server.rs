@@ -4,7 +4,7 @@
 //! `action_server` node wraps it in topics, services and actions.
 
 use nalgebra::Point3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::{MoveParams, WorldConfig, TIME_EPSILON};
 use crate::grid::{Cell, Move};
@@ -12,7 +12,7 @@ use crate::laws::{LawsOutcome, World};
 use crate::state::{Direction, UavState};
 
 /// What a move goal asks for: one of the six moves, or a way-point.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MoveGoal {
     /// One grid step from the UAV's current way-point.
     Step(Move),
@@ -50,7 +50,7 @@ pub enum MoveRejection {
 }
 
 /// A move being executed.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ActiveMove {
     /// The goal as asked.
     pub goal: MoveGoal,
@@ -61,7 +61,7 @@ pub struct ActiveMove {
 }
 
 /// How a move ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MoveEnd {
     /// Within the way-point tolerance of the target.
     Reached,
@@ -73,7 +73,7 @@ pub enum MoveEnd {
 
 /// The move's result: the thesis's `execute_action()` returning
 /// `success_status, next_state`, with the reward credited during the move.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MoveResult {
     /// The UAV.
     pub uav: usize,
@@ -97,7 +97,7 @@ impl MoveResult {
 }
 
 /// What the planner knows of another UAV: where it is and where it goes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct OtherUav {
     /// Its id.
     pub uav: usize,
@@ -108,7 +108,7 @@ pub struct OtherUav {
 }
 
 /// The action server: world, moves and credits of every UAV.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ActionServer {
     world: World,
     moves: MoveParams,

@@ -11,7 +11,7 @@ use crate::proximity::ProximityIndex;
 use crate::state::TimeReward;
 
 /// A bubble of the registry and whether it is in the world now.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Bubble {
     /// Model name.
     pub name: String,
@@ -26,7 +26,7 @@ pub struct Bubble {
 }
 
 /// A bubble popped by a UAV.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Pop {
     /// Index of the bubble in the registry.
     pub bubble: usize,
@@ -45,10 +45,12 @@ pub struct LawsOutcome {
     pub relapses: Vec<usize>,
     /// New collision events this tick.
     pub collisions: u32,
+    /// Whether a pair of UAVs came into or out of contact this tick.
+    pub contacts_changed: bool,
 }
 
 /// The bubbles, their proximity index and the collision bookkeeping.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct World {
     config: WorldConfig,
     bubbles: Vec<Bubble>,
@@ -136,15 +138,17 @@ impl World {
     /// Applies the laws at time `t` to the UAVs' measured positions, in the
     /// order of SPEC section 1: collisions, pops, relapses.
     pub fn apply_laws(&mut self, t: f64, positions: &[Point3<f64>]) -> LawsOutcome {
-        let mut outcome = LawsOutcome { collisions: self.count_collisions(positions), ..Default::default() };
+        let (collisions, contacts_changed) = self.count_collisions(positions);
+        let mut outcome = LawsOutcome { collisions, contacts_changed, ..Default::default() };
         self.apply_pops(t, positions, &mut outcome.pops);
         self.apply_relapses(t, positions, &mut outcome.relapses);
         outcome
     }
 
-    fn count_collisions(&mut self, positions: &[Point3<f64>]) -> u32 {
+    fn count_collisions(&mut self, positions: &[Point3<f64>]) -> (u32, bool) {
         let limit2 = self.config.collision_distance.powi(2);
         let mut new = 0;
+        let mut changed = false;
         let mut pair = 0;
         for i in 0..positions.len() {
             for j in i + 1..positions.len() {
@@ -154,12 +158,13 @@ impl World {
                     self.uav_collisions[i] += 1;
                     self.uav_collisions[j] += 1;
                 }
+                changed |= close != self.in_contact[pair];
                 self.in_contact[pair] = close;
                 pair += 1;
             }
         }
         self.collisions += u64::from(new);
-        new
+        (new, changed)
     }
 
     fn apply_pops(&mut self, t: f64, positions: &[Point3<f64>], pops: &mut Vec<Pop>) {

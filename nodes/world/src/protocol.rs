@@ -26,7 +26,7 @@ use crate::state::{Direction, StateSpace, UavState};
 pub type GoalId = [u8; 16];
 
 /// A goal's status, with the values of action_msgs/msg/GoalStatus.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[repr(i8)]
 pub enum GoalStatus {
     /// Not a goal this server knows.
@@ -55,7 +55,7 @@ pub enum Severity {
 }
 
 /// How a goal ended: the move's result and where and when it ended.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GoalResult {
     /// The move's result (reward, state reached, message).
     pub result: MoveResult,
@@ -66,7 +66,7 @@ pub struct GoalResult {
 }
 
 /// One goal of a UAV's move action.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GoalRecord {
     /// Its id.
     pub id: GoalId,
@@ -189,6 +189,8 @@ pub enum ServerOutput {
         pop: Pop,
         /// The UAV's pops so far, this one included.
         total: u32,
+        /// Simulated time of the pop, s.
+        t: f64,
     },
     /// The bubbles are due (they changed, or a second passed).
     Bubbles,
@@ -229,7 +231,7 @@ pub enum ServerOutput {
 }
 
 /// The publication periods and the lockstep switch.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ServerOptions {
     /// Publish each UAV's state at least this often, simulated s.
     pub state_period_s: f64,
@@ -253,7 +255,7 @@ const ENDED_GOALS_KEPT: usize = 16;
 
 /// A UAV's state as last published, with its collision count: all but the
 /// time is compared to decide whether the state changed.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct PublishedState {
     update: StateUpdate,
     collisions: u32,
@@ -268,7 +270,7 @@ impl PublishedState {
 }
 
 /// The action server's logic.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct ActionServerProtocol {
     core: ActionServer,
     space: StateSpace,
@@ -301,6 +303,12 @@ pub struct ActionServerProtocol {
     next_bubbles: f64,
     next_markers: f64,
     bubbles_dirty: bool,
+    /// Each UAV's last pop (pop, total, time), published again on resume.
+    last_rewards: Vec<Option<(Pop, u32, f64)>>,
+    /// Moves on each change a restart must not lose.
+    revision: u64,
+    /// Drained by the driver before it writes a checkpoint.
+    #[serde(skip)]
     outputs: VecDeque<ServerOutput>,
 }
 
@@ -327,8 +335,42 @@ impl ActionServerProtocol {
             next_bubbles: 0.0,
             next_markers: 0.0,
             bubbles_dirty: true,
+            last_rewards: vec![None; uavs],
+            revision: 0,
             outputs: VecDeque::new(),
         }
+    }
+
+    /// Counts the changes a restarted node must find in its checkpoint:
+    /// goals accepted and ended, pops, relapses, contacts, models added
+    /// and deleted. Between them the server's state follows from the
+    /// simulated time and the poses, which the physics gives again.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    /// Goes on after a restart from a checkpoint: the poses of ticks on
+    /// their way are dropped (the physics publishes on, and sends an
+    /// unacknowledged tick again), and what the graph's latched topics
+    /// held is published again: each UAV's state, goal statuses and its
+    /// running move's setpoint, the bubbles, and each UAV's last pop (a
+    /// reader counts it once, by its total).
+    pub fn resume(&mut self) {
+        self.latest.iter_mut().for_each(|l| *l = None);
+        self.arriving.iter_mut().for_each(VecDeque::clear);
+        self.published.iter_mut().for_each(|p| *p = None);
+        self.bubbles_dirty = true;
+        let grid = self.core.world().config().grid.clone();
+        for uav in 0..self.uav_count() {
+            if let Some(m) = self.core.active_move(uav) {
+                self.outputs.push_back(ServerOutput::Setpoint { uav, position: grid.position(m.target) });
+            }
+            self.outputs.push_back(ServerOutput::Statuses { uav });
+            if let Some((pop, total, t)) = self.last_rewards[uav] {
+                self.outputs.push_back(ServerOutput::Reward { pop, total, t });
+            }
+        }
+        self.advance();
     }
 
     /// The laws, moves and credits.
@@ -422,9 +464,10 @@ impl ActionServerProtocol {
         }
         self.latest[uav] = Some((t, position));
         let complete = self.latest.iter().all(|l| l.is_some_and(|(lt, _)| lt == t));
-        if complete && self.acked == Some(t) && self.pending_ack.is_none() {
-            // The physics published an acknowledged tick again: it missed
-            // the acknowledgement.
+        if complete && self.acked.is_some_and(|a| t <= a) {
+            // The physics published an acknowledged tick again (it missed
+            // the acknowledgement), or one before it (it restarted from its
+            // checkpoint and catches up): acknowledged again, passed over.
             self.latest.iter_mut().for_each(|l| *l = None);
             self.outputs.push_back(ServerOutput::TickAck { t });
         }
@@ -504,8 +547,14 @@ impl ActionServerProtocol {
             }
             for pop in &laws.pops {
                 running[pop.uav] += 1;
-                self.outputs.push_back(ServerOutput::Reward { pop: *pop, total: running[pop.uav] });
+                let reward = (*pop, running[pop.uav], t);
+                self.last_rewards[pop.uav] = Some(reward);
+                self.outputs.push_back(ServerOutput::Reward { pop: reward.0, total: reward.1, t });
             }
+        }
+        if !laws.pops.is_empty() || !laws.relapses.is_empty() || laws.collisions > 0 || laws.contacts_changed
+        {
+            self.revision += 1;
         }
         self.bubbles_dirty |= !laws.pops.is_empty() || !laws.relapses.is_empty();
         self.scan_from = Some(0);
@@ -553,6 +602,7 @@ impl ActionServerProtocol {
 
     fn end_goal(&mut self, uav: usize, status: GoalStatus, result: MoveResult) {
         let Some(mut g) = self.goals[uav].take() else { return };
+        self.revision += 1;
         g.status = status;
         g.result = Some(GoalResult { result, t: self.now, position: self.positions[uav] });
         let id = g.id;
@@ -587,6 +637,7 @@ impl ActionServerProtocol {
         };
         let accepted = match verdict {
             Ok(position) => {
+                self.revision += 1;
                 self.outputs.push_back(ServerOutput::Setpoint { uav, position });
                 self.goals[uav] = Some(GoalRecord {
                     id,
@@ -642,6 +693,7 @@ impl ActionServerProtocol {
     pub fn handle_delete_model(&mut self, name: &str) -> Result<String, String> {
         let t = self.now.max(0.0);
         self.core.world_mut().delete_model(name, t)?;
+        self.revision += 1;
         self.bubbles_dirty = true;
         self.advance();
         Ok(format!("deleted '{name}'"))
@@ -650,6 +702,7 @@ impl ActionServerProtocol {
     /// `/add_model`: restores a popped bubble at its registered place.
     pub fn handle_add_model(&mut self, name: &str, position: Option<[f64; 3]>) -> Result<String, String> {
         self.core.world_mut().add_model(name, position)?;
+        self.revision += 1;
         self.bubbles_dirty = true;
         self.advance();
         Ok(format!("added '{name}'"))
@@ -998,7 +1051,7 @@ mod tests {
         let rewards: Vec<_> = out.iter().filter(|o| matches!(o, ServerOutput::Reward { .. })).collect();
         assert_eq!(rewards.len(), 1);
         assert!(
-            matches!(rewards[0], ServerOutput::Reward { total: 1, pop } if pop.uav == 0 && pop.bubble == 0)
+            matches!(rewards[0], ServerOutput::Reward { total: 1, pop, .. } if pop.uav == 0 && pop.bubble == 0)
         );
         assert!(s.handle_delete_model("bubble_2").is_ok());
         assert!(s.handle_delete_model("bubble_2").unwrap_err().contains("bubble_2"));

@@ -8,7 +8,7 @@ use nalgebra::Point3;
 const LINEAR_SCAN_MAX: usize = 16;
 
 /// A static set of points (the bubbles' registered places) indexed by x.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct ProximityIndex {
     /// (point, id) sorted by x, then id: the window is a contiguous run,
     /// and the exact checks read it in order (no jumps through memory).

@@ -81,6 +81,8 @@ pub struct DomainParticipantBuilder {
   socket_receive_buffer_size: usize,
   socket_send_buffer_size: usize,
 
+  spdp_period: Option<Duration>, // perpetua: SPDP announcement period (lease: 5 times it)
+
   #[cfg(feature = "security")]
   security_plugins: Option<SecurityPlugins>,
   #[cfg(feature = "security")]
@@ -95,6 +97,7 @@ impl DomainParticipantBuilder {
       same_host_loopback: true,
       socket_receive_buffer_size: Self::DEFAULT_SOCKET_RECEIVE_BUFFER_SIZE,
       socket_send_buffer_size: Self::DEFAULT_SOCKET_SEND_BUFFER_SIZE,
+      spdp_period: None,
       #[cfg(feature = "security")]
       security_plugins: None,
       #[cfg(feature = "security")]
@@ -126,6 +129,14 @@ impl DomainParticipantBuilder {
   /// `src/rtps/loopback_same_host_design.md`.
   pub fn same_host_loopback(mut self, enabled: bool) -> Self {
     self.same_host_loopback = enabled;
+    self
+  }
+
+  /// perpetua: how often the participant announces itself (SPDP); the
+  /// lease it announces is five times this, so that peers drop it this soon
+  /// after it died without a word (SIGKILL). Default: 10 s (a 50 s lease).
+  pub fn spdp_period(mut self, period: Duration) -> Self {
+    self.spdp_period = Some(period);
     self
   }
 
@@ -358,6 +369,7 @@ impl DomainParticipantBuilder {
     // Construct and start background thread
     let dp_clone = dp.weak_clone();
     let disc_db_clone = dp.discovery_db();
+    let spdp_period = self.spdp_period;
     let discovery_handle = thread::Builder::new()
       .name("RustDDS discovery thread".to_string())
       .spawn(move || {
@@ -373,6 +385,9 @@ impl DomainParticipantBuilder {
           discovery_waker,
           discovery_sample_receiver,
         ) {
+          if let Some(period) = spdp_period {
+            discovery.spdp_publish_period = period;
+          }
           discovery.discovery_event_loop(); // run the event loop
         }
       })?;

@@ -209,6 +209,8 @@ pub(crate) enum NormalDiscoveryPermission {
 }
 
 pub(crate) struct Discovery {
+  /// perpetua: the SPDP announcement period (the lease is five times it).
+  pub(crate) spdp_publish_period: StdDuration,
   poll: Poll,
   domain_participant: DomainParticipantWeak,
   discovery_db: Arc<RwLock<DiscoveryDB>>,
@@ -655,6 +657,7 @@ impl Discovery {
     };
 
     Ok(Self {
+      spdp_publish_period: Self::SPDP_PUBLISH_PERIOD,
       poll,
       domain_participant,
       discovery_db,
@@ -733,6 +736,8 @@ impl Discovery {
       );
       match self.poll.poll(&mut events, Some(poll_timeout)) {
         Ok(_) => (),
+        // perpetua: EINTR after SIGSTOP and SIGCONT (see dp_event_loop.rs).
+        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => (),
         Err(e) => {
           error!("Failed in waiting of poll in discovery. {e:?}");
           return;
@@ -862,7 +867,7 @@ impl Discovery {
                   // quick response does not.
                   if reschedule {
                     self.discovery_timer.borrow_mut().set_timeout(
-                      Self::SPDP_PUBLISH_PERIOD,
+                      self.spdp_publish_period,
                       DiscoveryTimerEvent::SendParticipantInfo { reschedule: true },
                     );
                   }
@@ -1448,7 +1453,7 @@ impl Discovery {
     let data = SpdpDiscoveredParticipantData::from_local_participant(
       local_dp,
       &self.security_opt,
-      5.0 * Duration::from(Self::SPDP_PUBLISH_PERIOD),
+      5.0 * Duration::from(self.spdp_publish_period),
     );
 
     #[cfg(feature = "security")]

@@ -305,6 +305,10 @@ impl DPEventLoop {
       let poll_timeout = timeout_until(ev_wrapper.shared_timer.borrow().next_deadline(), idle_cap);
       match ev_wrapper.poll.poll(&mut events, Some(poll_timeout)) {
         Ok(_) => {}
+        // perpetua: epoll_wait returns EINTR after the process was stopped
+        // and continued (SIGSTOP, SIGCONT), handler or not (signal(7)); mio
+        // leaves the retry to its caller. No events: go round again.
+        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
         Err(e) => {
           error!("dp_event_loop poll failed: {e:?}");
           break;
