@@ -151,21 +151,6 @@ fn children_with(parent: u32, needle: &str) -> Vec<i32> {
         .collect()
 }
 
-/// The rows of an episodes.csv but the two columns no topic carries
-/// (off-target pops and failed moves).
-fn observed_episodes(path: &std::path::Path) -> Vec<String> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let keep: Vec<usize> =
-        (0..header.len()).filter(|&i| !["off_target_pops", "failed_moves"].contains(&header[i])).collect();
-    text.lines()
-        .map(|l| {
-            let row: Vec<&str> = l.split(',').collect();
-            keep.iter().map(|&i| row[i]).collect::<Vec<_>>().join(",")
-        })
-        .collect()
-}
-
 #[test]
 fn in_lockstep_an_episode_whose_controllers_were_killed_and_restarted_is_the_uninterrupted_one() {
     use perpetua_msgs::perpetua_msgs::msg::LearningTelemetry;
@@ -222,8 +207,8 @@ fn in_lockstep_an_episode_whose_controllers_were_killed_and_restarted_is_the_uni
     // The restarted controllers went on from their checkpoints: the same
     // decisions, learning and pops as without a fault.
     assert_eq!(
-        observed_episodes(&dds_out.join("episodes.csv")),
-        observed_episodes(&inproc_out.join("episodes.csv"))
+        common::episodes_without_unobserved(&dds_out.join("episodes.csv")),
+        common::episodes_without_unobserved(&inproc_out.join("episodes.csv"))
     );
     let (a, b) = (
         std::fs::read_to_string(dds_out.join("timeseries.csv")).unwrap(),

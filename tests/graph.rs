@@ -147,7 +147,7 @@ fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_
         let series = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
         (
             summary["algorithms"][algorithm].clone(),
-            episodes_without_unobserved(&out.join("episodes.csv")),
+            common::episodes_without_unobserved(&out.join("episodes.csv")),
             series,
         )
     };
@@ -166,18 +166,6 @@ fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_
         }
         assert_eq!(dds_series.lines().count(), inproc_series.lines().count());
     }
-}
-
-/// The rows of an episodes.csv without the two columns the DDS engine
-/// cannot observe (off-target pops and failed moves are on no topic).
-fn episodes_without_unobserved(path: &std::path::Path) -> Vec<Vec<String>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines().map(|l| l.split(',').map(str::to_owned).collect::<Vec<_>>());
-    let header = lines.next().unwrap();
-    let keep: Vec<usize> = (0..header.len())
-        .filter(|&i| !["off_target_pops", "failed_moves"].contains(&header[i].as_str()))
-        .collect();
-    std::iter::once(header).chain(lines).map(|row| keep.iter().map(|&i| row[i].clone()).collect()).collect()
 }
 
 #[test]

@@ -142,3 +142,15 @@ pub fn drain<M: serde::de::DeserializeOwned + 'static>(sub: &ros2_client::Subscr
         out.push(m);
     }
 }
+
+/// The rows of an episodes.csv without the two columns the DDS engine
+/// cannot observe (off-target pops and failed moves are on no topic).
+pub fn episodes_without_unobserved(path: &std::path::Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines().map(|l| l.split(',').map(str::to_owned).collect::<Vec<_>>());
+    let header = lines.next().unwrap();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| !["off_target_pops", "failed_moves"].contains(&header[i].as_str()))
+        .collect();
+    std::iter::once(header).chain(lines).map(|row| keep.iter().map(|&i| row[i].clone()).collect()).collect()
+}

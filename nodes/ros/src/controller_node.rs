@@ -189,12 +189,13 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         // checkpoint) or the request lost. The server takes a goal it
         // knows as the one it has, so nothing runs twice; and no wall-clock
         // deadline ends the episode.
-        let mut silence = Silence { action: action_name.clone(), ..Silence::default() };
+        let mut silence = Silence::new(action_name.clone());
         loop {
             let ask_again_at = silence.ask_again_at(&in_flight);
             tokio::select! {
                 stop = &mut stop => return stop.end(ros),
                 Some((j, sample)) = states.next() => {
+                    silence.state();
                     ros.accept_sample(sample, format_args!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
                 }
                 Some(sample) = clock.next() => {
@@ -243,13 +244,13 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             while let Some(out) = protocol.poll_output() {
                 match out {
                     ControllerOutput::SendGoal { mv, goal } => {
-                        silence.asking();
                         let request = Move_Goal { r#move: mv.name().to_owned(), ..Default::default() };
                         in_flight = InFlight::Sent { goal, request, answer: None }.again(&client);
+                        silence.asking(&in_flight);
                     }
                     ControllerOutput::AwaitResult { goal } => {
-                        silence.asking();
                         in_flight = InFlight::Running { goal, answer: None }.again(&client);
+                        silence.asking(&in_flight);
                     }
                     ControllerOutput::Telemetry { t, decision, state_index, telemetry } => {
                         let msg = perpetua_graph::messages::telemetry_message(
@@ -289,66 +290,91 @@ fn ros_goal_id(id: perpetua_world::GoalId) -> GoalId {
     GoalId { uuid: uuid::Uuid::from_bytes(id) }
 }
 
-/// The first wait for an answer before a request is sent again; each
-/// further wait is twice as long, up to [`LONGEST_WAIT`].
-const FIRST_WAIT: Duration = Duration::from_millis(500);
-const LONGEST_WAIT: Duration = Duration::from_secs(4);
-/// Silence longer than this is said on /rosout.
-const SAY_SILENCE_AFTER: Duration = Duration::from_secs(2);
+/// A goal is answered at once: asked again after 0.5 s, then twice as
+/// long each time up to 4 s; said on /rosout after 2 s.
+const GOAL_WAITS: (Duration, Duration) = (Duration::from_millis(500), Duration::from_secs(4));
+const SAY_GOAL_SILENCE_AFTER: Duration = Duration::from_secs(2);
+/// A result comes when the move ends, seconds later: asked again after
+/// 2 s, then up to every 8 s (a server restarted from its checkpoint lost
+/// the request); said only when no state has come either for 10 s.
+const RESULT_WAITS: (Duration, Duration) = (Duration::from_secs(2), Duration::from_secs(8));
+const SAY_SERVER_SILENCE_AFTER: Duration = Duration::from_secs(10);
 
-/// How long the action server has been silent, and when to ask again.
-#[derive(Default)]
+/// How long the request in flight has gone unanswered, and when to ask
+/// again.
 struct Silence {
     /// The action's name, to say whose server is silent.
     action: String,
-    since: Option<tokio::time::Instant>,
+    /// When the request was first sent, and last sent.
+    first: tokio::time::Instant,
+    last: tokio::time::Instant,
     wait: Duration,
+    longest: Duration,
     said: bool,
+    /// When the last UAV state came: the action server publishes them
+    /// while it runs.
+    last_state: tokio::time::Instant,
 }
 
 impl Silence {
+    fn new(action: String) -> Self {
+        let now = tokio::time::Instant::now();
+        let (wait, longest) = GOAL_WAITS;
+        Self { action, first: now, last: now, wait, longest, said: false, last_state: now }
+    }
+
     /// A request goes out now.
-    fn asking(&mut self) {
-        self.since = Some(tokio::time::Instant::now());
-        self.wait = FIRST_WAIT;
+    fn asking(&mut self, in_flight: &InFlight) {
+        let now = tokio::time::Instant::now();
+        (self.first, self.last) = (now, now);
+        (self.wait, self.longest) = match in_flight {
+            InFlight::Running { .. } => RESULT_WAITS,
+            _ => GOAL_WAITS,
+        };
+    }
+
+    /// A state came.
+    fn state(&mut self) {
+        self.last_state = tokio::time::Instant::now();
     }
 
     /// When to send the request in flight again, if one is.
     fn ask_again_at(&self, in_flight: &InFlight) -> Option<tokio::time::Instant> {
         match in_flight {
             InFlight::None => None,
-            _ => self.since.map(|s| s + self.wait),
+            _ => Some(self.last + self.wait),
         }
     }
 
     fn asked_again(&mut self, ros: &RosNode, in_flight: &InFlight) {
-        let since = self.since.get_or_insert_with(tokio::time::Instant::now);
-        if !self.said && since.elapsed() >= SAY_SILENCE_AFTER {
+        let silent = match in_flight {
+            InFlight::Sent { .. } => Some(self.first.elapsed())
+                .filter(|s| *s >= SAY_GOAL_SILENCE_AFTER)
+                .map(|s| (s, "a move goal")),
+            _ => Some(self.last_state.elapsed())
+                .filter(|s| *s >= SAY_SERVER_SILENCE_AFTER)
+                .map(|s| (s, "a move result, nor published any state,")),
+        };
+        if let Some((s, what)) = silent.filter(|_| !self.said) {
             self.said = true;
-            let what = match in_flight {
-                InFlight::Sent { .. } => "a move goal",
-                _ => "a move result",
-            };
             ros.log(
                 LogLevel::Warn,
                 &format!(
                     "the action server of {} has not answered {what} for {:.0} s of wall time; \
                      waiting for it, asking again",
                     self.action,
-                    since.elapsed().as_secs_f64()
+                    s.as_secs_f64()
                 ),
             );
         }
-        *since = tokio::time::Instant::now();
-        self.wait = (self.wait * 2).min(LONGEST_WAIT);
+        self.last = tokio::time::Instant::now();
+        self.wait = (self.wait * 2).min(self.longest);
     }
 
     fn answered(&mut self, ros: &RosNode) {
-        if self.said {
+        if std::mem::take(&mut self.said) {
             ros.log(LogLevel::Info, "the action server answers again");
         }
-        self.since = None;
-        self.said = false;
     }
 }
 
