@@ -208,7 +208,7 @@ pub(crate) fn node_commands(e: &Episode) -> Vec<(String, String, Vec<String>)> {
             "-p".into(),
             format!("set:={}", yaml_strings(&e.sets)),
         ];
-        if let Some(dir) = e.checkpoints.filter(|_| CHECKPOINTED.iter().any(|n| name.starts_with(n))) {
+        if let Some(dir) = e.checkpoints {
             let file = dir.join(format!("{name}.json"));
             args.extend(["-p".into(), format!("checkpoint:='{}'", file.display())]);
         }
@@ -288,9 +288,6 @@ pub(crate) fn spawn(
     }
     Ok(nodes)
 }
-
-/// The nodes that keep a checkpoint (by name prefix).
-const CHECKPOINTED: [&str; 3] = ["uav_controller", "action_server", "physics"];
 
 /// A node that dies this often within [`RESPAWN_WINDOW`] is not started
 /// again: it is failing, not being killed.

@@ -230,6 +230,24 @@ struct Seen {
     repeated_rewards: usize,
 }
 
+/// Takes what `sub` has into `kept`, each message once by its number
+/// (`number` rises by one per message); one seen again is counted in
+/// `repeated`.
+fn take_once<M: serde::de::DeserializeOwned + 'static>(
+    sub: &ros2_client::Subscription<M>,
+    kept: &mut Vec<M>,
+    repeated: &mut usize,
+    number: impl Fn(&M) -> u64,
+) {
+    while let Ok(Some((m, _))) = sub.take() {
+        if kept.last().is_none_or(|l| number(&m) > number(l)) {
+            kept.push(m);
+        } else {
+            *repeated += 1;
+        }
+    }
+}
+
 fn stamp(t: &perpetua_msgs::builtin_interfaces::msg::Time) -> f64 {
     f64::from(t.sec) + f64::from(t.nanosec) * 1e-9
 }
@@ -284,22 +302,9 @@ fn run_with_faults(d: u16, rtf: &str, duration: f64, faults: &[(f64, &str, bool)
     let mut t = 0.0f64;
     let poll = |seen: &mut [Seen; 2], t: &mut f64| {
         for u in 0..2 {
-            while let Ok(Some((m, _))) = telemetry[u].take() {
-                let s = &mut seen[u];
-                if s.telemetry.last().is_none_or(|l| m.decisions > l.decisions) {
-                    s.telemetry.push(m);
-                } else {
-                    s.repeated_telemetry += 1;
-                }
-            }
-            while let Ok(Some((m, _))) = rewards[u].take() {
-                let s = &mut seen[u];
-                if s.rewards.last().is_none_or(|l| m.total > l.total) {
-                    s.rewards.push(m);
-                } else {
-                    s.repeated_rewards += 1;
-                }
-            }
+            let s = &mut seen[u];
+            take_once(&telemetry[u], &mut s.telemetry, &mut s.repeated_telemetry, |m| m.decisions);
+            take_once(&rewards[u], &mut s.rewards, &mut s.repeated_rewards, |m| u64::from(m.total));
         }
         while let Ok(Some((c, _))) = clock.take() {
             *t = t.max(stamp(&c.clock));

@@ -204,14 +204,6 @@ impl ControllerProtocol {
         }
     }
 
-    /// The goal sent or running, if any.
-    pub fn goal(&self) -> Option<GoalId> {
-        match self.phase {
-            Phase::Sent { goal, .. } | Phase::Running { goal } => Some(goal),
-            _ => None,
-        }
-    }
-
     /// The agent, when it decides here (not from outside).
     pub fn controller(&self) -> Option<&Controller> {
         self.controller.as_ref()

@@ -24,15 +24,15 @@ use perpetua_world::{
     ActionServerProtocol, CancelCode, CancelTarget, GoalRecord, GoalStatus, ResultAnswer, ServerOptions,
     ServerOutput,
 };
-use ros2_client::action::{ActionServerQosPolicies, GetResultResponse, GoalId, SendGoalResponse};
+use ros2_client::action::{ActionServerQosPolicies, GetResultResponse, SendGoalResponse};
 use ros2_client::action_msgs::{GoalInfo, GoalStatus as GoalStatusMsg, GoalStatusArray, GoalStatusEnum};
 use ros2_client::log::LogLevel;
 use ros2_client::{ParameterValue as P, RmwRequestId};
 
 use crate::checkpoint::Checkpoint;
 use crate::graph::{
-    header, latched_qos, point, point3, reward_topic, seconds, state_message, state_topic, stream_qos, time,
-    uav_topic, EVENT_DEPTH,
+    goal_id, header, latched_qos, point, point3, reward_topic, ros_goal_id, seconds, state_message,
+    state_topic, stream_qos, time, uav_topic, EVENT_DEPTH,
 };
 use crate::runtime::{self, Allowed, ParamSpec, RosNode};
 use crate::{config_params, load_config, service_mapping, MAX_UAVS, SERVICE_MAPPINGS};
@@ -65,14 +65,6 @@ pub fn params() -> Vec<ParamSpec> {
 }
 
 type MoveServer = ros2_client::action::ActionServer<Move_Goal, Move_Result, Move_Feedback>;
-
-fn goal_id(id: GoalId) -> perpetua_world::GoalId {
-    *id.uuid.as_bytes()
-}
-
-fn ros_goal_id(id: perpetua_world::GoalId) -> GoalId {
-    GoalId { uuid: uuid::Uuid::from_bytes(id) }
-}
 
 fn status_enum(s: GoalStatus) -> GoalStatusEnum {
     match s {
@@ -462,6 +454,7 @@ fn cancel_request_goal(request: &ros2_client::action_msgs::CancelGoalRequest) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ros2_client::action::GoalId;
     use ros2_client::builtin_interfaces::Time;
 
     fn request(id: GoalId, stamp_ns: i64) -> ros2_client::action_msgs::CancelGoalRequest {

@@ -17,14 +17,15 @@ use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, UavState as UavStateM
 use perpetua_msgs::ros2::action_type_name;
 use perpetua_msgs::rosgraph_msgs::msg::Clock;
 use perpetua_world::{Grid, StateSpace, StateUpdate};
-use ros2_client::action::{ActionClientQosPolicies, GoalId, SendGoalRequest};
+use ros2_client::action::{ActionClientQosPolicies, SendGoalRequest};
 use ros2_client::action_msgs::GoalStatusEnum;
 use ros2_client::log::LogLevel;
 use ros2_client::ParameterValue as P;
 
 use crate::checkpoint::Checkpoint;
 use crate::graph::{
-    latched_qos, point3, seconds, state_of_message, state_topic, stream_qos, uav_topic, EVENT_DEPTH,
+    latched_qos, point3, ros_goal_id, seconds, state_of_message, state_topic, stream_qos, uav_topic,
+    EVENT_DEPTH,
 };
 use crate::runtime::{self, Allowed, ParamSpec, RosNode};
 use crate::{config_params, load_config, service_mapping, MAX_UAVS, SERVICE_MAPPINGS};
@@ -284,10 +285,6 @@ fn nonce() -> u64 {
     let mut h = std::collections::hash_map::RandomState::new().build_hasher();
     h.write_u32(std::process::id());
     h.finish()
-}
-
-fn ros_goal_id(id: perpetua_world::GoalId) -> GoalId {
-    GoalId { uuid: uuid::Uuid::from_bytes(id) }
 }
 
 /// A goal is answered at once: asked again after 0.5 s, then twice as

@@ -28,6 +28,16 @@ pub fn latched_qos(depth: usize) -> QosProfile {
         .history(History::KeepLast { depth })
 }
 
+/// A goal id as the protocols keep it (the UUID's bytes).
+pub fn goal_id(id: ros2_client::action::GoalId) -> perpetua_world::GoalId {
+    *id.uuid.as_bytes()
+}
+
+/// A protocol's goal id as ROS 2's action protocol carries it.
+pub fn ros_goal_id(id: perpetua_world::GoalId) -> ros2_client::action::GoalId {
+    ros2_client::action::GoalId { uuid: uuid::Uuid::from_bytes(id) }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
