@@ -1072,10 +1072,15 @@ impl Writer {
     let first_change = self.send_buffer.first_change_sequence_number();
     let last_change = self.send_buffer.last_change_sequence_number();
 
+    // perpetua: a built-in writer's reader proxy of its own participant's
+    // built-in reader (made at discovery, and the route that carries
+    // discovery by multicast) never acknowledges: were it counted, the
+    // writer would heartbeat every peer at the fast period for ever.
+    let own = self.my_guid.prefix;
     if self
       .readers
       .values()
-      .all(|rp| last_change < rp.all_acked_before)
+      .all(|rp| last_change < rp.all_acked_before || rp.remote_reader_guid.prefix == own)
     {
       trace!("heartbeat tick: all readers have all available data.");
       false
