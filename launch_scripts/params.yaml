@@ -20,6 +20,9 @@ physics:
     # internal: publish /clock; external: follow a /clock from elsewhere.
     clock_source: internal
     lockstep: false
+    # The clock starts once every UAV has its first goal (the action server
+    # acknowledges tick 0 then), not while the controllers still discover.
+    start_with_goals: true
 
 action_server:
   ros__parameters:

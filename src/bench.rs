@@ -413,8 +413,18 @@ fn idle_cpu(
         service_mapping: "enhanced".into(),
         checkpoints: None,
     };
-    let cmds: Vec<_> =
-        node_commands(&episode).into_iter().filter(|(_, program, _)| program != "uav_controller").collect();
+    // With no controller there is no first goal: the physics ticks from the
+    // start.
+    let cmds: Vec<_> = node_commands(&episode)
+        .into_iter()
+        .filter(|(_, program, _)| program != "uav_controller")
+        .map(|(name, program, mut args)| {
+            if program == "physics" {
+                args.extend(["-p".into(), "start_with_goals:=false".into()]);
+            }
+            (name, program, args)
+        })
+        .collect();
     let mut watcher = EpisodeWatcher::new(domain, starts.len())?;
     let mut nodes = spawn(&cmds, Some(domain), true)?;
     // From the first state on: the graph is up.

@@ -269,6 +269,10 @@ pub(crate) fn node_commands(e: &Episode) -> Vec<(String, String, Vec<String>)> {
         format!("duration_s:={:?}", config.duration_s),
         "-p".into(),
         format!("lockstep:={lockstep}"),
+        // An episode's clock starts when every UAV has its first goal, as
+        // in the engine (in lockstep it does anyway).
+        "-p".into(),
+        format!("start_with_goals:={}", !lockstep),
     ]);
     out.push(("physics".to_owned(), "physics".to_owned(), physics));
     out

@@ -221,7 +221,9 @@ impl Engine {
             match self.deliver(observer) {
                 Some(t) => {
                     self.tick_open = false;
-                    self.physics.handle_tick_ack(t);
+                    // Lockstep has no driving clock of its own: the
+                    // virtual clock reads the tick's time.
+                    self.physics.handle_tick_ack(t, t);
                     self.metrics.end_of_tick(t, self.physics.is_finished());
                     if !self.external || self.physics.is_finished() {
                         return Vec::new();

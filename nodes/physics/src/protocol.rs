@@ -117,6 +117,10 @@ pub struct PhysicsProtocol {
     run_ahead: Option<RunAhead>,
     moves: Vec<Option<(Point3<f64>, f64)>>,
     acked_tick: Option<u64>,
+    /// Real-time pacing: tick 0 waits for its acknowledgement
+    /// ([`Self::set_start_on_acknowledgement`]).
+    #[serde(default)]
+    start_on_ack: bool,
     #[serde(skip)]
     outputs: VecDeque<PhysicsOutput>,
 }
@@ -137,8 +141,18 @@ impl PhysicsProtocol {
             run_ahead: None,
             moves: Vec::new(),
             acked_tick: None,
+            start_on_ack: false,
             outputs: VecDeque::new(),
         }
+    }
+
+    /// Real-time pacing starts only when tick 0 is acknowledged: the action
+    /// server acknowledges it once every UAV has its first goal, so the
+    /// episode's clock starts with the whole graph up, as in lockstep and
+    /// in the in-process engine, not some discovery time earlier. Until
+    /// then tick 0 is [`Self::unacknowledged`]. Call before `start`.
+    pub fn set_start_on_acknowledgement(&mut self) {
+        self.start_on_ack = true;
     }
 
     /// In lockstep, step on without waiting for acknowledgements where no
@@ -158,6 +172,9 @@ impl PhysicsProtocol {
         self.started = true;
         self.paced_from = (now, self.sim.tick());
         self.publish_tick();
+        if self.start_on_ack && matches!(self.pacing, Pacing::RealTime { .. }) {
+            self.awaiting_ack = true;
+        }
     }
 
     /// Goes on after a restart from a checkpoint, the driving clock now
@@ -206,7 +223,13 @@ impl PhysicsProtocol {
     /// its acknowledgement moves the whole window.
     pub fn unacknowledged(&self) -> Option<f64> {
         let window_full = self.run_ahead.is_some() && self.started && !self.finished && !self.may_run_ahead();
-        (self.pacing == Pacing::Lockstep && (self.awaiting_ack || window_full)).then(|| self.sim.time())
+        let waits = match self.pacing {
+            Pacing::Lockstep => self.awaiting_ack || window_full,
+            // Only tick 0 waits, for the first goals.
+            Pacing::RealTime { .. } => self.awaiting_ack,
+            Pacing::ExternalClock => false,
+        };
+        waits.then(|| self.sim.time())
     }
 
     /// A setpoint as the action server sends it with a move: the way-point
@@ -238,11 +261,20 @@ impl PhysicsProtocol {
         Ok(())
     }
 
-    /// The action server acknowledged the tick at `t` (lockstep): the laws
-    /// ran and every UAV whose move ended has its next goal, so the next
-    /// tick may come. An acknowledgement of any other tick is ignored.
-    pub fn handle_tick_ack(&mut self, t: f64) {
+    /// The action server acknowledged the tick at `t`, the driving clock
+    /// reading `now`: the laws ran and every UAV whose move ended has its
+    /// next goal, so the next tick may come (lockstep), or real-time pacing
+    /// starts from `now` (tick 0, [`Self::set_start_on_acknowledgement`]).
+    /// An acknowledgement of any other tick is ignored.
+    pub fn handle_tick_ack(&mut self, now: f64, t: f64) {
         let dt = self.sim.params().dt;
+        if let Pacing::RealTime { .. } = self.pacing {
+            if self.awaiting_ack && (t - self.sim.time()).abs() < dt / 4.0 {
+                self.awaiting_ack = false;
+                self.paced_from = (now, self.sim.tick());
+            }
+            return;
+        }
         if self.pacing != Pacing::Lockstep {
             return;
         }
@@ -294,7 +326,7 @@ impl PhysicsProtocol {
     /// pacing); `None` when the next tick waits for an event.
     pub fn poll_timeout(&self) -> Option<f64> {
         match self.pacing {
-            Pacing::RealTime { factor } if self.started && !self.finished => {
+            Pacing::RealTime { factor } if self.started && !self.finished && !self.awaiting_ack => {
                 if factor == 0.0 {
                     return Some(self.paced_from.0);
                 }
@@ -342,6 +374,9 @@ impl PhysicsProtocol {
             return;
         }
         let Pacing::RealTime { factor } = self.pacing else { return };
+        if self.awaiting_ack {
+            return;
+        }
         if factor == 0.0 {
             if self.started && !self.finished {
                 self.paced_from.0 = now;
@@ -425,21 +460,50 @@ mod tests {
     }
 
     #[test]
+    fn real_time_pacing_can_start_on_the_acknowledgement_of_tick_0() {
+        let mut p = protocol(Pacing::RealTime { factor: 2.0 }, 0.0);
+        p.set_start_on_acknowledgement();
+        p.start(10.0);
+        assert_eq!(ticks(&mut p), [PhysicsOutput::Tick { tick: 0, t: 0.0 }]);
+        // Waiting: no tick is due, however late, and tick 0 is the one to
+        // publish again.
+        assert_eq!(p.poll_timeout(), None);
+        p.handle_timeout(20.0);
+        assert!(ticks(&mut p).is_empty());
+        assert_eq!(p.unacknowledged(), Some(0.0));
+        p.handle_tick_ack(20.5, 0.02); // not tick 0
+        assert_eq!(p.poll_timeout(), None);
+        // The pace counts from the acknowledgement.
+        p.handle_tick_ack(21.0, 0.0);
+        assert_eq!(p.unacknowledged(), None);
+        assert_eq!(p.poll_timeout(), Some(21.01));
+        p.handle_timeout(21.03);
+        assert_eq!(ticks(&mut p).len(), 3);
+        // Later acknowledgements change nothing.
+        p.handle_tick_ack(30.0, p.time());
+        assert!((p.poll_timeout().unwrap() - 21.04).abs() < 1e-12);
+        // Without the switch, tick 0 waits for nothing.
+        let mut q = protocol(Pacing::RealTime { factor: 2.0 }, 0.0);
+        q.start(10.0);
+        assert_eq!((q.poll_timeout(), q.unacknowledged()), (Some(10.01), None));
+    }
+
+    #[test]
     fn lockstep_steps_only_on_the_acknowledgement_of_the_last_tick() {
         let mut p = protocol(Pacing::Lockstep, 0.06);
         p.start(0.0);
         assert_eq!(ticks(&mut p).len(), 1);
         assert_eq!(p.poll_timeout(), None);
         assert_eq!(p.unacknowledged(), Some(0.0));
-        p.handle_tick_ack(0.02); // not the tick published
+        p.handle_tick_ack(0.0, 0.02); // not the tick published
         assert!(ticks(&mut p).is_empty());
         for (k, t) in [(1, 0.02), (2, 0.04), (3, 0.06)] {
-            p.handle_tick_ack(p.time());
+            p.handle_tick_ack(0.0, p.time());
             assert_eq!(ticks(&mut p), [PhysicsOutput::Tick { tick: k, t: k as f64 * 0.02 }], "{t}");
         }
         // The last tick is over only once acknowledged.
         assert!(!p.is_finished());
-        p.handle_tick_ack(p.time());
+        p.handle_tick_ack(0.0, p.time());
         assert!(matches!(ticks(&mut p)[..], [PhysicsOutput::Finished { .. }]));
         assert!(p.is_finished());
     }
@@ -472,15 +536,15 @@ mod tests {
         // the last acknowledged one, then waits for the window to move.
         p.handle_setpoint_at(0, Point3::new(10.0, 0.0, 0.0), 0.0).unwrap();
         p.handle_setpoint_at(1, Point3::new(11.0, 0.0, 0.0), 0.0).unwrap();
-        p.handle_tick_ack(0.0);
+        p.handle_tick_ack(0.0, 0.0);
         assert_eq!(run_while_due(&mut p), 4);
         assert_eq!(p.sim().tick(), 4);
         // The window is full: its last tick is the one to send again.
         assert_eq!(p.unacknowledged(), Some(p.time()));
-        p.handle_tick_ack(0.04);
+        p.handle_tick_ack(0.0, 0.04);
         assert_eq!(run_while_due(&mut p), 2);
         // An acknowledgement of a tick not yet integrated moves nothing.
-        p.handle_tick_ack(1.0);
+        p.handle_tick_ack(0.0, 1.0);
         assert_eq!(run_while_due(&mut p), 0);
     }
 
@@ -492,11 +556,11 @@ mod tests {
         // UAV 1 hovers at its way-point, UAV 0 flies to a neighbour.
         p.handle_setpoint_at(0, Point3::new(0.0, 1.0, 0.0), 0.0).unwrap();
         p.handle_setpoint_at(1, Point3::new(1.0, 0.0, 0.0), 0.0).unwrap();
-        p.handle_tick_ack(0.0);
+        p.handle_tick_ack(0.0, 0.0);
         assert_eq!(run_while_due(&mut p), 1, "UAV 1 is within the tolerance at once");
         assert_eq!(p.unacknowledged(), Some(p.time()));
         p.handle_setpoint_at(1, Point3::new(5.0, 0.0, 0.0), p.time()).unwrap();
-        p.handle_tick_ack(p.time());
+        p.handle_tick_ack(0.0, p.time());
         let n = run_while_due(&mut p);
         let tolerance = p.sim().params().waypoint_tolerance;
         let left = (Point3::new(0.0, 1.0, 0.0) - p.positions()[0]).norm();
@@ -518,16 +582,16 @@ mod tests {
         // Way-points out of reach: the moves end by their timeout.
         p.handle_setpoint_at(0, Point3::new(1e6, 0.0, 0.0), 0.0).unwrap();
         p.handle_setpoint_at(1, Point3::new(1e6, 1.0, 0.0), 0.0).unwrap();
-        p.handle_tick_ack(0.0);
+        p.handle_tick_ack(0.0, 0.0);
         run_while_due(&mut p);
         assert!((p.time() - timeout).abs() < 1e-9, "waits at {} s", p.time());
         p.handle_setpoint_at(0, Point3::new(1e6, 0.0, 0.0), p.time()).unwrap();
         p.handle_setpoint_at(1, Point3::new(1e6, 1.0, 0.0), p.time()).unwrap();
-        p.handle_tick_ack(p.time());
+        p.handle_tick_ack(0.0, p.time());
         run_while_due(&mut p);
         // The last tick of the duration waits too; its acknowledgement ends it.
         assert!(!p.is_finished());
-        p.handle_tick_ack(p.time());
+        p.handle_tick_ack(0.0, p.time());
         assert!(p.is_finished());
     }
 

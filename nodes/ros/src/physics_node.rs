@@ -73,6 +73,12 @@ pub fn params() -> Vec<ParamSpec> {
             P::Boolean(false),
             "step to tick n+1 only after the action server acknowledged tick n on tick_ack (as fast as the graph can)",
         ),
+        ParamSpec::new(
+            "start_with_goals",
+            P::Boolean(false),
+            "real-time pacing: tick 0 waits for its acknowledgement on tick_ack, which the action server sends once \
+             every UAV has its first goal, so that the clock starts with the whole graph up (lockstep always waits)",
+        ),
         crate::checkpoint::param(),
     ]);
     p
@@ -129,6 +135,12 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let mut protocol = PhysicsProtocol::new(sim, pacing, ros.f64("duration_s"));
     if lockstep {
         protocol.set_run_ahead(RunAhead { window: LOCKSTEP_WINDOW });
+    }
+    if matches!(ros.param("start_with_goals"), P::Boolean(true)) {
+        if external {
+            bail!("parameters 'start_with_goals' and clock_source 'external' exclude each other: the clock comes from elsewhere");
+        }
+        protocol.set_start_on_acknowledgement();
     }
     let mut checkpoint = match Checkpoint::open::<PhysicsProtocol>(&ros, "physics")? {
         None => None,
@@ -243,6 +255,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         let mut resend_gap = FIRST_RESEND;
         let mut resend_at = tokio::time::Instant::now() + resend_gap;
         let mut rtf_seen = rtf;
+        let mut pacing = runtime::PreciseTimer::new()?;
         // Since when the action server has not acknowledged the tick.
         let mut unanswered_since: Option<tokio::time::Instant> = None;
         let mut said_silence = false;
@@ -262,7 +275,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     // sent before its acknowledgement.
                     take_waiting_setpoints(&ros, &setpoint_subs, &mut protocol);
                     ros.accept_sample(sample, format_args!("tick acknowledgement"), |a| {
-                        protocol.handle_tick_ack(seconds(&a.clock));
+                        protocol.handle_tick_ack(now(), seconds(&a.clock));
                         Ok(())
                     });
                     unanswered_since = None;
@@ -290,7 +303,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         }
                     }
                 }
-                _ = runtime::deadline(due) => protocol.handle_timeout(now()),
+                _ = pacing.until(due) => protocol.handle_timeout(now()),
                 _ = runtime::deadline(resend) => {
                     if let Some(t) = protocol.unacknowledged() {
                         // Said once per silence: the action server is gone

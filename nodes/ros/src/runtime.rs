@@ -335,6 +335,7 @@ impl Stop {
 pub fn block_on<F: std::future::Future>(future: F) -> anyhow::Result<F::Output> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_time()
+        .enable_io()
         .build()
         .context("starting the tokio runtime")?;
     Ok(runtime.block_on(future))
@@ -380,6 +381,69 @@ pub async fn deadline(at: Option<tokio::time::Instant>) {
         None => std::future::pending().await,
         Some(at) if at <= tokio::time::Instant::now() => {}
         Some(at) => tokio::time::sleep_until(at).await,
+    }
+}
+
+/// A deadline timer to the microsecond, for the physics' pacing: tokio's
+/// timer rounds every sleep up to its next millisecond, which at a
+/// real-time factor of 100 is five 20 ms ticks, published in bursts of five
+/// with a millisecond's silence between. A Linux timerfd on tokio's reactor
+/// (no thread, no spinning) fires when asked.
+pub struct PreciseTimer {
+    fd: tokio::io::unix::AsyncFd<TimerFd>,
+}
+
+/// nix's timerfd with the raw descriptor tokio's `AsyncFd` asks for.
+struct TimerFd(nix::sys::timerfd::TimerFd);
+
+impl std::os::fd::AsRawFd for TimerFd {
+    fn as_raw_fd(&self) -> std::os::fd::RawFd {
+        use std::os::fd::AsFd as _;
+        self.0.as_fd().as_raw_fd()
+    }
+}
+
+impl PreciseTimer {
+    /// A disarmed timer; on a runtime of [`block_on`]'s.
+    pub fn new() -> anyhow::Result<Self> {
+        use nix::sys::timerfd::{ClockId, TimerFlags};
+        let fd = nix::sys::timerfd::TimerFd::new(
+            ClockId::CLOCK_MONOTONIC,
+            TimerFlags::TFD_NONBLOCK | TimerFlags::TFD_CLOEXEC,
+        )
+        .context("creating a timerfd")?;
+        // SAFETY: the descriptor is the timerfd's own (an OwnedFd), open
+        // until the AsyncFd that owns it drops it, and always the same one.
+        let fd = unsafe {
+            tokio::io::unix::AsyncFd::register_with_interest(TimerFd(fd), tokio::io::Interest::READABLE)
+        }
+        .map_err(|e| anyhow!("registering a timerfd with tokio: {}", e.into_parts().1))?;
+        Ok(Self { fd })
+    }
+
+    /// Resolves at `at`, as [`deadline`] does. Arming replaces any earlier
+    /// deadline (a `select!` that took another branch dropped its wait).
+    pub async fn until(&mut self, at: Option<tokio::time::Instant>) {
+        use nix::sys::time::TimeSpec;
+        use nix::sys::timerfd::{Expiration, TimerSetTimeFlags};
+        let Some(at) = at else { return std::future::pending().await };
+        loop {
+            let now = tokio::time::Instant::now();
+            if at <= now {
+                return;
+            }
+            let wait = TimeSpec::from_duration(at - now);
+            // Setting fails only for an invalid time, and reading readiness
+            // only when the reactor is gone: then tokio's millisecond timer
+            // keeps the pace.
+            if self.fd.get_ref().0.set(Expiration::OneShot(wait), TimerSetTimeFlags::empty()).is_err() {
+                return tokio::time::sleep_until(at).await;
+            }
+            let Ok(mut ready) = self.fd.readable().await else { return tokio::time::sleep_until(at).await };
+            // Reading takes the expiry; a stale readiness (from a deadline
+            // replaced before it fired) reads nothing and waits again.
+            let _ = ready.try_io(|fd| fd.get_ref().0.wait().map_err(std::io::Error::from));
+        }
     }
 }
 

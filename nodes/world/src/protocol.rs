@@ -558,7 +558,10 @@ impl ActionServerProtocol {
         }
         self.bubbles_dirty |= !laws.pops.is_empty() || !laws.relapses.is_empty();
         self.scan_from = Some(0);
-        if self.options.lockstep {
+        // Tick 0 is acknowledged in any pacing, once every UAV has its first
+        // goal: a real-time physics may start its clock on it
+        // (`PhysicsProtocol::set_start_on_acknowledgement`).
+        if self.options.lockstep || t == 0.0 {
             self.pending_ack = Some(t);
         }
         self.advance();
@@ -844,6 +847,30 @@ mod tests {
         assert!(has(&out, |o| matches!(o, ServerOutput::Bubbles)));
         assert!(s.handle_pose(0, 0.02, p(f64::NAN, 0.0, 0.0)).is_err(), "a malformed pose is refused");
         assert!(s.handle_pose(2, 0.02, p(0.0, 0.0, 0.0)).is_err());
+    }
+
+    #[test]
+    fn tick_0_is_acknowledged_in_real_time_too_once_every_uav_has_a_goal_and_no_tick_after() {
+        let mut s = server(2, false);
+        let at = [p(-2.0, 1.0, 2.0), p(-1.0, 1.0, 3.0)];
+        let acks = |out: &[ServerOutput]| -> Vec<f64> {
+            out.iter()
+                .filter_map(|o| if let ServerOutput::TickAck { t } = o { Some(*t) } else { None })
+                .collect()
+        };
+        assert!(acks(&tick(&mut s, 0.0, &at)).is_empty(), "no UAV has a goal yet");
+        assert!(s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveBackward))).accepted);
+        assert!(acks(&outputs(&mut s)).is_empty(), "UAV 1 has none");
+        // Tick 0 again (the physics did not hear from the server yet).
+        assert!(acks(&tick(&mut s, 0.0, &at)).is_empty());
+        assert!(s.handle_goal(1, DOWN, Ok(MoveGoal::Step(Move::MoveDown))).accepted);
+        assert_eq!(acks(&outputs(&mut s)), [0.0]);
+        // Missed by the physics, tick 0 is acknowledged again; later ticks,
+        // paced by the physics alone, never are.
+        assert_eq!(acks(&tick(&mut s, 0.0, &at)), [0.0]);
+        for k in 1..50 {
+            assert!(acks(&tick(&mut s, f64::from(k) * 0.02, &at)).is_empty());
+        }
     }
 
     #[test]
