@@ -89,7 +89,7 @@ fn result_message(protocol: &ActionServerProtocol, uav: usize, g: &GoalRecord) -
     let index = protocol.space().index(&r.result.state);
     Move_Result {
         success: r.result.success(),
-        message: r.result.message.clone(),
+        message: r.result.message(),
         reward: r.result.reward,
         state: state_message(grid, uav, r.t, &r.position, &r.result.state, index, None),
     }

@@ -81,18 +81,44 @@ pub struct MoveResult {
     pub active: ActiveMove,
     /// How it ended.
     pub end: MoveEnd,
-    /// Human-readable outcome.
-    pub message: String,
+    /// What the outcome's text says ([`Self::message`]), kept as numbers:
+    /// formatting it at each move's end was 6% of the experiment's time.
+    pub outcome: MoveOutcome,
     /// Bubbles credited to this UAV since its decision, up to this tick.
     pub reward: u32,
     /// The state reached.
     pub state: UavState,
 }
 
+/// The numbers of a move's outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MoveOutcome {
+    /// The target way-point, m.
+    pub waypoint: [f64; 3],
+    /// Simulated time since the move started, s.
+    pub elapsed: f64,
+    /// Distance left to the way-point, m.
+    pub distance_left: f64,
+    /// The move timeout, s.
+    pub timeout: f64,
+}
+
 impl MoveResult {
     /// Whether the target was reached.
     pub fn success(&self) -> bool {
         self.end == MoveEnd::Reached
+    }
+
+    /// Human-readable outcome, e.g. `reached way-point (-2, 1, 3) in 2.20 s`.
+    pub fn message(&self) -> String {
+        let MoveOutcome { waypoint: [x, y, z], elapsed, distance_left, timeout } = self.outcome;
+        match self.end {
+            MoveEnd::Reached => format!("reached way-point ({x}, {y}, {z}) in {elapsed:.2} s"),
+            MoveEnd::TimedOut => {
+                format!("timed out after {timeout} s, {distance_left:.3} m from way-point ({x}, {y}, {z})")
+            }
+            MoveEnd::Canceled => "canceled".to_owned(),
+        }
     }
 }
 
@@ -284,17 +310,14 @@ impl ActionServer {
         let m = self.active[uav]?;
         let left = (self.world.config().grid.position(m.target) - positions[uav]).norm();
         let elapsed = t - m.started_at;
-        let w = self.world.config().grid.position(m.target);
-        let (end, message) = if left <= self.moves.waypoint_tolerance {
-            (MoveEnd::Reached, format!("reached way-point ({}, {}, {}) in {elapsed:.2} s", w.x, w.y, w.z))
+        let end = if left <= self.moves.waypoint_tolerance {
+            MoveEnd::Reached
         } else if elapsed + TIME_EPSILON >= self.moves.move_timeout_s {
-            let timeout = self.moves.move_timeout_s;
-            let to = format!("way-point ({}, {}, {})", w.x, w.y, w.z);
-            (MoveEnd::TimedOut, format!("timed out after {timeout} s, {left:.3} m from {to}"))
+            MoveEnd::TimedOut
         } else {
             return None;
         };
-        Some(self.end_move(uav, m, end, message, t, positions))
+        Some(self.end_move(uav, m, end, t, positions))
     }
 
     /// Cancels `uav`'s move: the result and where to hold (the way-point
@@ -306,7 +329,7 @@ impl ActionServer {
         positions: &[Point3<f64>],
     ) -> Option<(MoveResult, Point3<f64>)> {
         let m = self.active.get(uav).copied().flatten()?;
-        let result = self.end_move(uav, m, MoveEnd::Canceled, "canceled".into(), t, positions);
+        let result = self.end_move(uav, m, MoveEnd::Canceled, t, positions);
         let hold = self.world.config().grid.position(result.state.waypoint);
         Some((result, hold))
     }
@@ -316,13 +339,19 @@ impl ActionServer {
         uav: usize,
         active: ActiveMove,
         end: MoveEnd,
-        message: String,
         t: f64,
         positions: &[Point3<f64>],
     ) -> MoveResult {
         self.active[uav] = None;
         let reward = std::mem::take(&mut self.reward_since_decision[uav]);
-        MoveResult { uav, active, end, message, reward, state: self.state_of(uav, t, positions) }
+        let waypoint = self.world.config().grid.position(active.target);
+        let outcome = MoveOutcome {
+            waypoint: waypoint.into(),
+            elapsed: t - active.started_at,
+            distance_left: (waypoint - positions[uav]).norm(),
+            timeout: self.moves.move_timeout_s,
+        };
+        MoveResult { uav, active, end, outcome, reward, state: self.state_of(uav, t, positions) }
     }
 }
 
@@ -385,7 +414,7 @@ mod tests {
         assert!(s.finish_move(0, 10.98, &at).is_none());
         let r = s.finish_move(0, 11.0, &at).unwrap();
         assert_eq!(r.end, MoveEnd::TimedOut);
-        assert!(r.message.contains("timed out after 10 s"), "{}", r.message);
+        assert!(r.message().contains("timed out after 10 s"), "{}", r.message());
     }
 
     #[test]

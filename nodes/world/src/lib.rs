@@ -13,7 +13,9 @@ pub mod proximity;
 pub mod state;
 pub mod testing;
 
-pub use action_server::{ActionServer, ActiveMove, MoveEnd, MoveGoal, MoveRejection, MoveResult, OtherUav};
+pub use action_server::{
+    ActionServer, ActiveMove, MoveEnd, MoveGoal, MoveOutcome, MoveRejection, MoveResult, OtherUav,
+};
 pub use config::{BubbleSpec, MoveParams, WorldConfig};
 pub use grid::{moves_text, Cell, Grid, Move};
 pub use laws::{Bubble, LawsOutcome, Pop, World};

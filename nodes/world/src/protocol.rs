@@ -583,7 +583,7 @@ impl ActionServerProtocol {
                     if let Some(result) = self.core.finish_move(uav, self.now, &self.positions) {
                         let status = result.end.status();
                         if !result.success() {
-                            self.log(Severity::Warn, format!("UAV {uav}: {}", result.message));
+                            self.log(Severity::Warn, format!("UAV {uav}: {}", result.message()));
                         }
                         self.end_goal(uav, status, result);
                         if self.options.lockstep && uav + 1 < n {
@@ -985,7 +985,7 @@ mod tests {
         assert!(has(&out, |o| matches!(o, ServerOutput::GoalEnded { uav: 0, goal: UP })));
         let ResultAnswer::Ended(g) = s.handle_result_request(0, UP) else { panic!("ended") };
         assert_eq!(g.status, GoalStatus::Succeeded);
-        assert!(g.result.as_ref().unwrap().result.message.starts_with("reached way-point (-2, 1, 3)"));
+        assert!(g.result.as_ref().unwrap().result.message().starts_with("reached way-point (-2, 1, 3)"));
     }
 
     #[test]
