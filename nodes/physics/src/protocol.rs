@@ -268,17 +268,10 @@ impl PhysicsProtocol {
     /// An acknowledgement of any other tick is ignored.
     pub fn handle_tick_ack(&mut self, now: f64, t: f64) {
         let dt = self.sim.params().dt;
-        if let Pacing::RealTime { .. } = self.pacing {
-            if self.awaiting_ack && (t - self.sim.time()).abs() < dt / 4.0 {
-                self.awaiting_ack = false;
-                self.paced_from = (now, self.sim.tick());
-            }
+        if self.pacing == Pacing::ExternalClock {
             return;
         }
-        if self.pacing != Pacing::Lockstep {
-            return;
-        }
-        if self.run_ahead.is_some() {
+        if self.pacing == Pacing::Lockstep && self.run_ahead.is_some() {
             // Any tick up to the current one: it moves the window.
             let tick = (t / dt).round();
             if tick >= 0.0 && tick <= self.sim.tick() as f64 && (t - tick * dt).abs() < dt / 4.0 {
@@ -289,10 +282,12 @@ impl PhysicsProtocol {
             return;
         }
         self.awaiting_ack = false;
-        if self.over() {
-            self.finish();
-        } else if self.run_ahead.is_none() {
-            self.step();
+        match self.pacing {
+            // Tick 0's: the pace counts from now.
+            Pacing::RealTime { .. } => self.paced_from = (now, self.sim.tick()),
+            _ if self.over() => self.finish(),
+            _ if self.run_ahead.is_none() => self.step(),
+            _ => {}
         }
     }
 

@@ -82,7 +82,8 @@ pub struct MoveResult {
     /// How it ended.
     pub end: MoveEnd,
     /// What the outcome's text says ([`Self::message`]), kept as numbers:
-    /// formatting it at each move's end was 6% of the experiment's time.
+    /// formatting it at each move's end was 4% of the experiment's
+    /// instructions.
     pub outcome: MoveOutcome,
     /// Bubbles credited to this UAV since its decision, up to this tick.
     pub reward: u32,
@@ -308,16 +309,15 @@ impl ActionServer {
     /// Ends `uav`'s move if it is complete or has timed out at `t`.
     pub fn finish_move(&mut self, uav: usize, t: f64, positions: &[Point3<f64>]) -> Option<MoveResult> {
         let m = self.active[uav]?;
-        let left = (self.world.config().grid.position(m.target) - positions[uav]).norm();
-        let elapsed = t - m.started_at;
-        let end = if left <= self.moves.waypoint_tolerance {
+        let outcome = self.outcome(uav, &m, t, positions);
+        let end = if outcome.distance_left <= self.moves.waypoint_tolerance {
             MoveEnd::Reached
-        } else if elapsed + TIME_EPSILON >= self.moves.move_timeout_s {
+        } else if outcome.elapsed + TIME_EPSILON >= self.moves.move_timeout_s {
             MoveEnd::TimedOut
         } else {
             return None;
         };
-        Some(self.end_move(uav, m, end, t, positions))
+        Some(self.end_move(uav, m, end, outcome, t, positions))
     }
 
     /// Cancels `uav`'s move: the result and where to hold (the way-point
@@ -329,7 +329,8 @@ impl ActionServer {
         positions: &[Point3<f64>],
     ) -> Option<(MoveResult, Point3<f64>)> {
         let m = self.active.get(uav).copied().flatten()?;
-        let result = self.end_move(uav, m, MoveEnd::Canceled, t, positions);
+        let outcome = self.outcome(uav, &m, t, positions);
+        let result = self.end_move(uav, m, MoveEnd::Canceled, outcome, t, positions);
         let hold = self.world.config().grid.position(result.state.waypoint);
         Some((result, hold))
     }
@@ -339,19 +340,25 @@ impl ActionServer {
         uav: usize,
         active: ActiveMove,
         end: MoveEnd,
+        outcome: MoveOutcome,
         t: f64,
         positions: &[Point3<f64>],
     ) -> MoveResult {
         self.active[uav] = None;
         let reward = std::mem::take(&mut self.reward_since_decision[uav]);
-        let waypoint = self.world.config().grid.position(active.target);
-        let outcome = MoveOutcome {
+        MoveResult { uav, active, end, outcome, reward, state: self.state_of(uav, t, positions) }
+    }
+
+    /// Where `uav`'s move `m` stands at `t`: what decides whether it ended,
+    /// and what its result says.
+    fn outcome(&self, uav: usize, m: &ActiveMove, t: f64, positions: &[Point3<f64>]) -> MoveOutcome {
+        let waypoint = self.world.config().grid.position(m.target);
+        MoveOutcome {
             waypoint: waypoint.into(),
-            elapsed: t - active.started_at,
+            elapsed: t - m.started_at,
             distance_left: (waypoint - positions[uav]).norm(),
             timeout: self.moves.move_timeout_s,
-        };
-        MoveResult { uav, active, end, outcome, reward, state: self.state_of(uav, t, positions) }
+        }
     }
 }
 

@@ -1076,11 +1076,11 @@ impl Writer {
     // built-in reader (made at discovery, and the route that carries
     // discovery by multicast) never acknowledges: were it counted, the
     // writer would heartbeat every peer at the fast period for ever.
-    let own = self.my_guid.prefix;
+    let own = self.my_guid.entity_id.kind().is_built_in().then_some(self.my_guid.prefix);
     if self
       .readers
       .values()
-      .all(|rp| last_change < rp.all_acked_before || rp.remote_reader_guid.prefix == own)
+      .all(|rp| last_change < rp.all_acked_before || Some(rp.remote_reader_guid.prefix) == own)
     {
       trace!("heartbeat tick: all readers have all available data.");
       false
