@@ -24,8 +24,8 @@ use ros2_client::ParameterValue as P;
 
 use crate::checkpoint::Checkpoint;
 use crate::graph::{
-    latched_qos, point3, ros_goal_id, seconds, state_of_message, state_topic, stream_qos, uav_topic,
-    EVENT_DEPTH,
+    clock_reader_qos, latched_qos, point3, ros_goal_id, seconds, state_of_message, state_topic, stream_qos,
+    uav_topic, EVENT_DEPTH,
 };
 use crate::runtime::{self, Allowed, ParamSpec, RosNode};
 use crate::{config_params, load_config, service_mapping, MAX_UAVS, SERVICE_MAPPINGS};
@@ -133,7 +133,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     }
     // The clock times retries after a refused or lost goal; lockstep retries
     // at once, and its clock ticks thousands of times a second: not read.
-    let clock_sub = if lockstep { None } else { Some(ros.subscription::<Clock>("clock", &stream_qos(10))?) };
+    let clock_sub =
+        if lockstep { None } else { Some(ros.subscription::<Clock>("clock", &clock_reader_qos())?) };
     let telemetry_pub =
         ros.publisher::<LearningTelemetry>(&uav_topic(uav, "telemetry"), &latched_qos(EVENT_DEPTH))?;
     let service_qos = stream_qos(10);
@@ -199,7 +200,10 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     silence.state();
                     ros.accept_sample(sample, format_args!("state of UAV {j}"), |m| apply_state(&mut protocol, j, m));
                 }
-                Some(sample) = clock.next() => {
+                // Only a retry waits for the clock: read it then, and let
+                // its reader keep just the latest tick meanwhile (no wake-up
+                // per tick).
+                Some(sample) = clock.next(), if protocol.poll_timeout().is_some() => {
                     ros.accept_sample(sample, format_args!("/clock"), |c| {
                         protocol.handle_timeout(seconds(&c.clock));
                         Ok(())

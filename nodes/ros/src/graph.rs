@@ -3,7 +3,7 @@
 //!
 //! | topic | QoS | why |
 //! |---|---|---|
-//! | `clock` | reliable, volatile, keep last 10 | a stream; a late reader needs only the next tick |
+//! | `clock` | reliable, volatile, keep last 10 | a stream; a late reader needs only the next tick (the controllers read it best effort, keep last 1: [`clock_reader_qos`]) |
 //! | `uav_N/pose` | reliable, volatile, keep last 10 | a stream at the tick rate |
 //! | `uav_N/setpoint` | reliable, transient-local, keep last 1 | a late physics still gets the current command |
 //! | `uav_N` (state) | reliable, transient-local, keep last 1 | a late subscriber gets the current state |
@@ -19,6 +19,14 @@ use ros2_client::QosProfile;
 /// Reliable, volatile, keep last `depth`.
 pub fn stream_qos(depth: usize) -> QosProfile {
     QosProfile::publisher_default().durability(Durability::Volatile).history(History::KeepLast { depth })
+}
+
+/// A reader of `/clock` that only needs the time now: best effort, keep
+/// last 1, as rclcpp's `ClockQoS` (its `TimeSource`) reads it. It matches
+/// the physics' reliable writer and sends it no acknowledgements: at a
+/// real-time factor of 100 the clock ticks 5,000 times a second.
+pub fn clock_reader_qos() -> QosProfile {
+    QosProfile::subscription_default()
 }
 
 /// Reliable, transient-local, keep last `depth`.
