@@ -201,7 +201,7 @@ impl Engine {
     /// ended learns and sends its next goal; the tick is acknowledged and
     /// the physics integrates the next one. At the first call the tick is
     /// t = 0: the laws run once before the first decisions.
-    pub fn step(&mut self, observer: &mut dyn EpisodeObserver) {
+    pub fn step(&mut self, observer: &mut (impl EpisodeObserver + ?Sized)) {
         let waiting = self.advance(observer);
         assert!(waiting.is_empty(), "built-in agents decide within their tick");
     }
@@ -211,7 +211,7 @@ impl Engine {
     /// until the end of the tick when every agent decides here (an empty
     /// list). Decisions that come due together in the engine are awaited
     /// together, in the order the engine would have made them.
-    pub fn advance(&mut self, observer: &mut dyn EpisodeObserver) -> Vec<usize> {
+    pub fn advance(&mut self, observer: &mut (impl EpisodeObserver + ?Sized)) -> Vec<usize> {
         loop {
             if !self.tick_open {
                 self.begin_tick(observer);
@@ -250,7 +250,7 @@ impl Engine {
         c.handle_decision(mv)
     }
 
-    fn begin_tick(&mut self, observer: &mut dyn EpisodeObserver) {
+    fn begin_tick(&mut self, observer: &mut (impl EpisodeObserver + ?Sized)) {
         if !self.started {
             self.started = true;
             self.physics.start(0.0);
@@ -272,7 +272,7 @@ impl Engine {
 
     /// Delivers every output until none is left; the tick's
     /// acknowledgement, if the server gave it.
-    fn deliver(&mut self, observer: &mut dyn EpisodeObserver) -> Option<f64> {
+    fn deliver(&mut self, observer: &mut (impl EpisodeObserver + ?Sized)) -> Option<f64> {
         let mut ack = None;
         loop {
             let mut delivered = false;
@@ -345,7 +345,7 @@ impl Engine {
     }
 
     /// Runs to the end of the episode.
-    pub fn run(mut self, observer: &mut dyn EpisodeObserver) -> EpisodeResult {
+    pub fn run(mut self, observer: &mut (impl EpisodeObserver + ?Sized)) -> EpisodeResult {
         while !self.started || !self.finished() {
             self.step(observer);
         }
