@@ -300,6 +300,14 @@ pub struct ActionServerProtocol {
     acked: Option<f64>,
     /// Each UAV's state as last published.
     published: Vec<Option<PublishedState>>,
+    /// What the states were last compared at: the revision and the time
+    /// code; and whether a UAV's way-point changed or a move ended since. Between two ticks with
+    /// the same three no state field can have changed, so only the state
+    /// period is checked (most ticks). Not kept: a resumed server compares.
+    #[serde(skip)]
+    compared: Option<(u64, u64)>,
+    #[serde(skip)]
+    cells_changed: bool,
     next_bubbles: f64,
     next_markers: f64,
     bubbles_dirty: bool,
@@ -332,6 +340,8 @@ impl ActionServerProtocol {
             pending_ack: None,
             acked: None,
             published: vec![None; uavs],
+            compared: None,
+            cells_changed: false,
             next_bubbles: 0.0,
             next_markers: 0.0,
             bubbles_dirty: true,
@@ -533,6 +543,7 @@ impl ActionServerProtocol {
         }
         // With two UAVs the direction depends on the way-points alone; with
         // more, on the distances too.
+        self.cells_changed |= moved_cell;
         if moved_cell || self.uav_count() > 2 {
             for uav in 0..self.uav_count() {
                 self.directions[uav] = self.core.direction(uav, &self.positions, &self.cells);
@@ -581,6 +592,9 @@ impl ActionServerProtocol {
                 let n = self.uav_count();
                 for uav in from..n {
                     if let Some(result) = self.core.finish_move(uav, self.now, &self.positions) {
+                        // Its target is gone (its goal's end moves the
+                        // revision too, but a move may have none).
+                        self.cells_changed = true;
                         let status = result.end.status();
                         if !result.success() {
                             self.log(Severity::Warn, format!("UAV {uav}: {}", result.message()));
@@ -726,8 +740,15 @@ impl ActionServerProtocol {
         }
         let world = self.core.world();
         let time_code = StateSpace::time_code((0..world.bubbles().len()).map(|i| world.time_reward(i, t)));
+        // Every field of a state follows from the way-points, the time code,
+        // the directions (from the way-points alone with two UAVs), the
+        // targets and the collisions; the last two move the revision.
+        let may_have_changed =
+            self.compared != Some((self.revision, time_code)) || self.cells_changed || self.uav_count() > 2;
+        self.compared = Some((self.revision, time_code));
+        self.cells_changed = false;
         for uav in 0..self.uav_count() {
-            let now = PublishedState {
+            let state_now = || PublishedState {
                 update: StateUpdate {
                     uav,
                     t,
@@ -738,9 +759,11 @@ impl ActionServerProtocol {
                 collisions: world.uav_collisions()[uav],
             };
             let due = self.published[uav].is_none_or(|last| {
-                !last.same_fields(&now) || t - last.update.t + 1e-9 >= self.options.state_period_s
+                t - last.update.t + 1e-9 >= self.options.state_period_s
+                    || (may_have_changed && !last.same_fields(&state_now()))
             });
             if due {
+                let now = state_now();
                 self.published[uav] = Some(now);
                 self.outputs.push_back(ServerOutput::State { uav });
                 if let Some(g) = &self.goals[uav] {
@@ -847,6 +870,47 @@ mod tests {
         assert!(has(&out, |o| matches!(o, ServerOutput::Bubbles)));
         assert!(s.handle_pose(0, 0.02, p(f64::NAN, 0.0, 0.0)).is_err(), "a malformed pose is refused");
         assert!(s.handle_pose(2, 0.02, p(0.0, 0.0, 0.0)).is_err());
+    }
+
+    #[test]
+    fn a_state_is_published_at_the_tick_any_of_its_fields_changes_and_else_once_a_period() {
+        let options = ServerOptions { state_period_s: 100.0, lockstep: false };
+        let mut s = ActionServerProtocol::new(&thesis_world(), thesis_moves(), 2, options);
+        let states = |out: &[ServerOutput]| -> Vec<usize> {
+            out.iter()
+                .filter_map(|o| match o {
+                    ServerOutput::State { uav } => Some(*uav),
+                    _ => None,
+                })
+                .collect()
+        };
+        let mut at = [p(-2.0, 1.0, 2.0), p(-1.0, 1.0, 3.0)];
+        assert_eq!(states(&tick(&mut s, 0.0, &at)), [0, 1], "the first states");
+        assert_eq!(states(&tick(&mut s, 0.02, &at)), [] as [usize; 0], "nothing changed");
+        // A target.
+        assert!(s.handle_goal(0, UP, Ok(MoveGoal::Step(Move::MoveBackward))).accepted);
+        assert_eq!(states(&outputs(&mut s)), [0]);
+        assert_eq!(states(&tick(&mut s, 0.04, &at)), [] as [usize; 0]);
+        // A way-point.
+        at[1] = p(-1.6, 1.0, 3.0);
+        assert_eq!(states(&tick(&mut s, 0.06, &at)), [1]);
+        assert_eq!(states(&tick(&mut s, 0.08, &at)), [] as [usize; 0], "a position within its way-point");
+        // A collision, each UAV staying at its way-point.
+        at = [p(-2.0, 1.0, 2.45), p(-2.0, 1.0, 2.55)];
+        assert_eq!(states(&tick(&mut s, 0.10, &at)), [0, 1]);
+        at = [p(-2.0, 1.0, 2.0), p(-2.0, 1.0, 3.0)];
+        assert_eq!(states(&tick(&mut s, 0.12, &at)), [] as [usize; 0], "contact ended, the count stays");
+        // The time code: a bubble deleted, then popped a while ago (2 s),
+        // then back (3 s, no UAV near it).
+        s.handle_delete_model("bubble_3").unwrap();
+        assert_eq!(states(&outputs(&mut s)), [0, 1]);
+        assert_eq!(states(&tick(&mut s, 0.14, &at)), [] as [usize; 0]);
+        assert_eq!(states(&tick(&mut s, 2.0, &at)), [] as [usize; 0], "still recently popped");
+        assert_eq!(states(&tick(&mut s, 2.2, &at)), [0, 1]);
+        assert_eq!(states(&tick(&mut s, 3.2, &at)), [0, 1]);
+        assert_eq!(states(&tick(&mut s, 3.4, &at)), [] as [usize; 0]);
+        // The period, from each UAV's last state.
+        assert_eq!(states(&tick(&mut s, 103.2, &at)), [0, 1]);
     }
 
     #[test]
