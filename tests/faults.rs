@@ -274,13 +274,22 @@ impl Seen {
     }
 }
 
+/// What is done to a node.
+#[derive(Debug, Clone, Copy)]
+enum Fault {
+    /// SIGSTOP, then SIGCONT this many seconds later.
+    Stop(u64),
+    /// SIGKILL; the launcher starts it again.
+    Kill,
+}
+
 /// Runs `perpetua launch --respawn` at real-time factor `rtf` for
 /// `duration` simulated seconds, with `faults` (simulated time, node,
-/// SIGSTOP for 5 s or SIGKILL) in turn; after each, the episode must go on
+/// fault) in turn; after each, the episode must go on
 /// where it was (its clock not back, both UAVs deciding again with their
 /// counts going on); at the end, every reward conserved and every
 /// decision's telemetry there once.
-fn run_with_faults(d: u16, rtf: &str, duration: f64, faults: &[(f64, &str, bool)]) {
+fn run_with_faults(d: u16, rtf: &str, duration: f64, faults: &[(f64, &str, Fault)]) {
     use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, RewardCollected};
     use perpetua_msgs::rosgraph_msgs::msg::Clock;
     let mut observer = test_node(d, "fault_observer");
@@ -310,7 +319,7 @@ fn run_with_faults(d: u16, rtf: &str, duration: f64, faults: &[(f64, &str, bool)
             *t = t.max(stamp(&c.clock));
         }
     };
-    for &(at, node, stop) in faults {
+    for &(at, node, fault) in faults {
         let needle = format!("__node:={node}");
         let target = until(&format!("t = {at} s and {node}"), 90, || {
             poll(&mut seen, &mut t);
@@ -318,21 +327,24 @@ fn run_with_faults(d: u16, rtf: &str, duration: f64, faults: &[(f64, &str, bool)
         })[0];
         let decisions_before: Vec<u64> =
             seen.iter().map(|s| s.telemetry.last().map_or(0, |m| m.decisions)).collect();
-        if stop {
-            unsafe { libc::kill(target, libc::SIGSTOP) };
-            let stopped = Instant::now();
-            while stopped.elapsed() < Duration::from_secs(5) {
-                poll(&mut seen, &mut t);
-                std::thread::sleep(Duration::from_millis(10));
+        match fault {
+            Fault::Stop(secs) => {
+                unsafe { libc::kill(target, libc::SIGSTOP) };
+                let stopped = Instant::now();
+                while stopped.elapsed() < Duration::from_secs(secs) {
+                    poll(&mut seen, &mut t);
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                unsafe { libc::kill(target, libc::SIGCONT) };
             }
-            unsafe { libc::kill(target, libc::SIGCONT) };
-        } else {
-            unsafe { libc::kill(target, libc::SIGKILL) };
-            until(&format!("{node} started again"), 30, || {
-                poll(&mut seen, &mut t);
-                let now = children_with(pid, &needle);
-                (now.len() == 1 && now[0] != target).then_some(())
-            });
+            Fault::Kill => {
+                unsafe { libc::kill(target, libc::SIGKILL) };
+                until(&format!("{node} started again"), 30, || {
+                    poll(&mut seen, &mut t);
+                    let now = children_with(pid, &needle);
+                    (now.len() == 1 && now[0] != target).then_some(())
+                });
+            }
         }
         // The episode goes on where it was: simulated time did not start
         // again from 0, and both UAVs decide again, their counts going on.
@@ -344,8 +356,7 @@ fn run_with_faults(d: u16, rtf: &str, duration: f64, faults: &[(f64, &str, bool)
             (decisions.iter().zip(&decisions_before).all(|(now, then)| now > then)).then_some(decisions)
         });
         assert!(t >= t_then, "{node}: the clock went back from {t_then} to {t}");
-        let what = if stop { "SIGSTOP, 5 s" } else { "SIGKILL" };
-        eprintln!("{what} of {node} at t = {at} s: at t = {t:.2} s decisions {resumed:?}");
+        eprintln!("{fault:?} of {node} at t = {at} s: at t = {t:.2} s decisions {resumed:?}");
     }
     // Polled all along: a reader left alone for seconds loses samples.
     let status = until("the end of the episode", 120, || {
@@ -379,12 +390,22 @@ fn each_node_killed_or_stopped_in_turn_goes_on_with_the_episode_and_every_reward
     // SIGKILL of the other controller, of the action server and of the
     // physics, each started again by the launcher.
     let faults = [
-        (5.0, "uav_controller_1", true),
-        (30.0, "uav_controller_0", false),
-        (42.0, "action_server", false),
-        (54.0, "physics", false),
+        (5.0, "uav_controller_1", Fault::Stop(5)),
+        (30.0, "uav_controller_0", Fault::Kill),
+        (42.0, "action_server", Fault::Kill),
+        (54.0, "physics", Fault::Kill),
     ];
     run_with_faults(domain(3), "4", 80.0, &faults);
+}
+
+#[test]
+fn a_controller_stopped_past_its_lease_is_matched_and_answered_again() {
+    // 15 s, twice the 7.5 s lease a node announces: its peers drop it, and
+    // it drops them, before it goes on. RustDDS restored a returning
+    // participant's endpoints in its discovery database but matched only
+    // its built-in ones again, so the action server no longer heard the
+    // controller's requests (patches/rustdds/README.perpetua.md).
+    run_with_faults(domain(2), "4", 120.0, &[(5.0, "uav_controller_0", Fault::Stop(15))]);
 }
 
 #[test]
@@ -402,11 +423,11 @@ fn a_chaos_run_of_ten_random_kills_in_one_episode_loses_nothing() {
     };
     let nodes = ["uav_controller_0", "uav_controller_1", "action_server", "physics"];
     let mut at = 4.0;
-    let faults: Vec<(f64, &str, bool)> = (0..10)
+    let faults: Vec<(f64, &str, Fault)> = (0..10)
         .map(|_| {
             at += 6.0 + (next() % 600) as f64 / 100.0;
             at = (at * 100.0_f64).round() / 100.0;
-            (at, nodes[(next() % 4) as usize], false)
+            (at, nodes[(next() % 4) as usize], Fault::Kill)
         })
         .collect();
     eprintln!("chaos seed {seed}: {faults:?}");

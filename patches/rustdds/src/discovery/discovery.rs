@@ -1097,6 +1097,26 @@ impl Discovery {
       // the readers, so this processes the pending samples of all participants,
       // not only those of this one.
       debug!("Participant rediscovery start");
+      // perpetua patch: the readers and writers that `update_participant`
+      // restored from the attic are matched again. At the time-out the event
+      // loop removed every proxy of this participant from the local writers
+      // and readers (`remote_participant_lost`), and `update_participant` of
+      // the event loop restores only the built-in ones; the participant's own
+      // SEDP writers need not send its endpoints again (they were
+      // acknowledged), so without this its user endpoints stayed unmatched:
+      // its requests unanswered and its subscriptions unfed.
+      let (readers, writers) =
+        discovery_db_read(&self.discovery_db).external_endpoints_of(guid_prefix);
+      for discovered_reader_data in readers {
+        self.send_discovery_notification(DiscoveryNotificationType::ReaderUpdated {
+          discovered_reader_data,
+        });
+      }
+      for discovered_writer_data in writers {
+        self.send_discovery_notification(DiscoveryNotificationType::WriterUpdated {
+          discovered_writer_data,
+        });
+      }
       self.sedp_receive_topic_data(Some(guid_prefix));
       self.sedp_receive_subscription(Some(guid_prefix));
       self.sedp_receive_publication(Some(guid_prefix));

@@ -250,6 +250,27 @@ impl DiscoveryDB {
     }
   }
 
+  /// perpetua patch: the readers and writers of participant `guid_prefix`
+  /// known now, as `update_participant` restores them from the attic when a
+  /// participant lost to a time-out comes back.
+  pub fn external_endpoints_of(
+    &self,
+    guid_prefix: GuidPrefix,
+  ) -> (Vec<DiscoveredReaderData>, Vec<DiscoveredWriterData>) {
+    (
+      self
+        .external_topic_readers
+        .range(guid_prefix.range())
+        .map(|(_, d)| d.clone())
+        .collect(),
+      self
+        .external_topic_writers
+        .range(guid_prefix.range())
+        .map(|(_, d)| d.clone())
+        .collect(),
+    )
+  }
+
   pub fn find_participant_proxy(
     &self,
     guid_prefix: GuidPrefix,
