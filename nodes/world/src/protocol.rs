@@ -300,12 +300,13 @@ pub struct ActionServerProtocol {
     acked: Option<f64>,
     /// Each UAV's state as last published.
     published: Vec<Option<PublishedState>>,
-    /// What the states were last compared at: the revision and the time
-    /// code; and whether a UAV's way-point changed or a move ended since. Between two ticks with
-    /// the same three no state field can have changed, so only the state
-    /// period is checked (most ticks). Not kept: a resumed server compares.
+    /// The revision and the time code the states were last compared at.
+    /// While both stay and no way-point changes, no state field can change,
+    /// so only the state period is checked (most ticks). Not kept: a
+    /// resumed server compares.
     #[serde(skip)]
     compared: Option<(u64, u64)>,
+    /// Whether a UAV's way-point changed since the states were compared.
     #[serde(skip)]
     cells_changed: bool,
     next_bubbles: f64,
@@ -592,9 +593,6 @@ impl ActionServerProtocol {
                 let n = self.uav_count();
                 for uav in from..n {
                     if let Some(result) = self.core.finish_move(uav, self.now, &self.positions) {
-                        // Its target is gone (its goal's end moves the
-                        // revision too, but a move may have none).
-                        self.cells_changed = true;
                         let status = result.end.status();
                         if !result.success() {
                             self.log(Severity::Warn, format!("UAV {uav}: {}", result.message()));
@@ -618,8 +616,9 @@ impl ActionServerProtocol {
     }
 
     fn end_goal(&mut self, uav: usize, status: GoalStatus, result: MoveResult) {
-        let Some(mut g) = self.goals[uav].take() else { return };
+        // The move ended: a change, with or without its goal's record.
         self.revision += 1;
+        let Some(mut g) = self.goals[uav].take() else { return };
         g.status = status;
         g.result = Some(GoalResult { result, t: self.now, position: self.positions[uav] });
         let id = g.id;
@@ -742,7 +741,9 @@ impl ActionServerProtocol {
         let time_code = StateSpace::time_code((0..world.bubbles().len()).map(|i| world.time_reward(i, t)));
         // Every field of a state follows from the way-points, the time code,
         // the directions (from the way-points alone with two UAVs), the
-        // targets and the collisions; the last two move the revision.
+        // targets and the collisions. A target changes only when a goal
+        // starts or ends, and a collision is counted, each moving the
+        // revision.
         let may_have_changed =
             self.compared != Some((self.revision, time_code)) || self.cells_changed || self.uav_count() > 2;
         self.compared = Some((self.revision, time_code));
