@@ -287,6 +287,7 @@ impl ControllerProtocol {
     }
 
     /// A UAV's state (from its state topic).
+    #[inline]
     pub fn handle_state(&mut self, update: StateUpdate) {
         if let Some(slot) = self.states.get_mut(update.uav) {
             *slot = Some(update);

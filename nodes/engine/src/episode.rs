@@ -275,35 +275,39 @@ impl Engine {
     fn deliver(&mut self, observer: &mut (impl EpisodeObserver + ?Sized)) -> Option<f64> {
         let mut ack = None;
         loop {
-            let mut delivered = false;
+            // Whether an output went into the server or a controller, which
+            // may answer with outputs of its own: else all are delivered
+            // (most ticks: an acknowledgement, maybe markers or bubbles).
+            let mut fed = false;
             while let Some(out) = self.server.poll_output() {
-                delivered = true;
                 observer.on_server_output(&out, &self.server);
                 if let ServerOutput::TickAck { t } = out {
                     ack = Some(t);
                 } else {
-                    self.deliver_server_output(out);
+                    fed |= self.deliver_server_output(out);
                 }
             }
             for uav in 0..self.controllers.len() {
                 while let Some(out) = self.controllers[uav].poll_output() {
-                    delivered = true;
                     observer.on_controller_output(&out, &self.controllers[uav]);
-                    self.deliver_controller_output(uav, out);
+                    fed |= self.deliver_controller_output(uav, out);
                 }
             }
-            if !delivered {
+            if !fed {
                 return ack;
             }
         }
     }
 
-    fn deliver_server_output(&mut self, out: ServerOutput) {
+    /// Whether `out` went into a controller.
+    fn deliver_server_output(&mut self, out: ServerOutput) -> bool {
         match out {
+            // The physics' outputs are the next tick's, taken by `begin_tick`.
             ServerOutput::Setpoint { uav, position } => {
                 self.physics
                     .handle_setpoint(uav, position)
                     .expect("the action server's setpoints are on the grid");
+                false
             }
             ServerOutput::State { uav } => {
                 let update = self.server.state_update(uav).expect("published");
@@ -311,36 +315,44 @@ impl Engine {
                     c.handle_state(update);
                 }
                 self.metrics.on_collisions(uav, self.server.core().world().uav_collisions()[uav]);
+                true
             }
-            ServerOutput::Reward { pop, .. } => self.metrics.on_pop(pop.uav),
+            ServerOutput::Reward { pop, .. } => {
+                self.metrics.on_pop(pop.uav);
+                false
+            }
             ServerOutput::GoalEnded { uav, goal } => {
                 let g = self.server.goal(uav, goal).expect("an ended goal is remembered");
                 self.failed_moves += u64::from(g.status == GoalStatus::Aborted);
                 let r = g.result.as_ref().expect("an ended goal has its result");
                 let (reward, state, t) = (r.result.reward, r.result.state.clone(), r.t);
                 self.controllers[uav].handle_result(reward, state, t);
+                true
             }
             ServerOutput::Bubbles
             | ServerOutput::Markers
             | ServerOutput::Feedback { .. }
             | ServerOutput::Statuses { .. }
             | ServerOutput::TickAck { .. }
-            | ServerOutput::Log { .. } => {}
+            | ServerOutput::Log { .. } => false,
         }
     }
 
-    fn deliver_controller_output(&mut self, uav: usize, out: ControllerOutput) {
+    /// Whether `out` went into the server.
+    fn deliver_controller_output(&mut self, uav: usize, out: ControllerOutput) -> bool {
         match out {
             ControllerOutput::SendGoal { mv, goal } => {
                 let verdict = self.server.handle_goal(uav, goal, Ok(MoveGoal::Step(mv)));
                 self.controllers[uav].handle_goal_response(verdict.accepted);
+                true
             }
             // Results come straight from the server's outputs.
-            ControllerOutput::AwaitResult { .. } => {}
+            ControllerOutput::AwaitResult { .. } => false,
             ControllerOutput::Telemetry { decision, telemetry, .. } => {
                 self.metrics.on_decision(uav, DecisionRecord::new(&decision, &telemetry));
+                false
             }
-            ControllerOutput::Log { .. } => {}
+            ControllerOutput::Log { .. } => false,
         }
     }
 

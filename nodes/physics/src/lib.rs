@@ -152,6 +152,7 @@ impl PhysicsSim {
     }
 
     /// Integrates every UAV, in id order, by one tick.
+    #[inline]
     pub fn step(&mut self) {
         for ((body, rng), pos) in self.bodies.iter_mut().zip(&mut self.noise).zip(&mut self.positions) {
             let noise = Vector3::new(

@@ -249,6 +249,7 @@ impl PhysicsProtocol {
     }
 
     /// A UAV's new position setpoint (from the action server).
+    #[inline]
     pub fn handle_setpoint(&mut self, uav: usize, p: Point3<f64>) -> Result<(), PhysicsInputError> {
         let count = self.sim.positions().len();
         if uav >= count {
@@ -266,6 +267,7 @@ impl PhysicsProtocol {
     /// next goal, so the next tick may come (lockstep), or real-time pacing
     /// starts from `now` (tick 0, [`Self::set_start_on_acknowledgement`]).
     /// An acknowledgement of any other tick is ignored.
+    #[inline]
     pub fn handle_tick_ack(&mut self, now: f64, t: f64) {
         let dt = self.sim.params().dt;
         if self.pacing == Pacing::ExternalClock {
@@ -402,11 +404,13 @@ impl PhysicsProtocol {
         self.outputs.push_back(PhysicsOutput::Finished { t: self.sim.time() });
     }
 
+    #[inline]
     fn step(&mut self) {
         self.sim.step();
         self.publish_tick();
     }
 
+    #[inline]
     fn publish_tick(&mut self) {
         self.outputs.push_back(PhysicsOutput::Tick { tick: self.sim.tick(), t: self.sim.time() });
         match self.pacing {

@@ -194,6 +194,7 @@ impl ActionServer {
     }
 
     /// Applies the laws at `t` and credits each pop to its UAV.
+    #[inline]
     pub fn apply_laws(&mut self, t: f64, positions: &[Point3<f64>]) -> LawsOutcome {
         let outcome = self.world.apply_laws(t, positions);
         let grid = &self.world.config().grid;
@@ -307,6 +308,7 @@ impl ActionServer {
     }
 
     /// Ends `uav`'s move if it is complete or has timed out at `t`.
+    #[inline]
     pub fn finish_move(&mut self, uav: usize, t: f64, positions: &[Point3<f64>]) -> Option<MoveResult> {
         let m = self.active[uav]?;
         let outcome = self.outcome(uav, &m, t, positions);

@@ -137,6 +137,7 @@ impl World {
 
     /// Applies the laws at time `t` to the UAVs' measured positions, in the
     /// order of SPEC section 1: collisions, pops, relapses.
+    #[inline]
     pub fn apply_laws(&mut self, t: f64, positions: &[Point3<f64>]) -> LawsOutcome {
         let (collisions, contacts_changed) = self.count_collisions(positions);
         let mut outcome = LawsOutcome { collisions, contacts_changed, ..Default::default() };
@@ -149,18 +150,20 @@ impl World {
         let limit2 = self.config.collision_distance.powi(2);
         let mut new = 0;
         let mut changed = false;
-        let mut pair = 0;
-        for i in 0..positions.len() {
-            for j in i + 1..positions.len() {
-                let close = (positions[i] - positions[j]).norm_squared() < limit2;
-                if close && !self.in_contact[pair] {
+        // Pairs in the order (0, 1), (0, 2) ... (1, 2) ..., as `in_contact`
+        // holds them; slices rather than indices, as this runs every tick.
+        let mut contacts = self.in_contact.iter_mut();
+        for (i, a) in positions.iter().enumerate() {
+            for (j, b) in positions.iter().enumerate().skip(i + 1) {
+                let close = (a - b).norm_squared() < limit2;
+                let contact = contacts.next().expect("one contact flag per pair");
+                if close && !*contact {
                     new += 1;
                     self.uav_collisions[i] += 1;
                     self.uav_collisions[j] += 1;
                 }
-                changed |= close != self.in_contact[pair];
-                self.in_contact[pair] = close;
-                pair += 1;
+                changed |= close != *contact;
+                *contact = close;
             }
         }
         self.collisions += u64::from(new);

@@ -489,6 +489,7 @@ impl ActionServerProtocol {
     /// as the in-process engine has them: the same as [`Self::handle_pose`]
     /// for each UAV in id order, without the assembly queues when no
     /// earlier tick is still being assembled.
+    #[inline]
     pub fn handle_tick(&mut self, t: f64, positions: &[Point3<f64>]) -> Result<(), String> {
         let direct = positions.len() == self.uav_count()
             && t > self.now
