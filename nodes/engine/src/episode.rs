@@ -300,6 +300,7 @@ impl Engine {
     }
 
     /// Whether `out` went into a controller.
+    #[inline]
     fn deliver_server_output(&mut self, out: ServerOutput) -> bool {
         match out {
             // The physics' outputs are the next tick's, taken by `begin_tick`.

@@ -160,22 +160,29 @@ impl Grid {
     }
 
     /// [`Grid::nearest_cell`], checked first against the cell of the last
-    /// position (`previous`): a UAV stays in its cell for many ticks, and
-    /// the check needs no rounding.
+    /// position (`previous`, at `centre` as [`Grid::cell_centre`] gives
+    /// it): a UAV stays in its cell for many ticks, and its tracker keeps
+    /// the centre, so the check needs no rounding and no index arithmetic.
     #[inline]
-    pub fn nearest_cell_from(&self, p: &Point3<f64>, previous: Cell) -> Cell {
+    pub fn nearest_cell_near(&self, p: &Point3<f64>, previous: Cell, centre: &Point3<f64>) -> Cell {
         // Inside the previous cell's box shrunk by a margin far above the
-        // rounding error of nearest_cell's arithmetic: the same cell.
+        // rounding error of nearest_cell's arithmetic: the same cell. A NaN
+        // centre (off the grid) fails the test.
         let half = self.spacing * (0.5 - 1e-9);
-        let within = |v: f64, o: f64, k: i32| (v - (o + self.spacing * f64::from(k))).abs() < half;
-        if self.contains(previous)
-            && within(p.x, self.origin[0], previous.ix)
-            && within(p.y, self.origin[1], previous.iy)
-            && within(p.z, self.origin[2], previous.iz)
-        {
+        if (p.x - centre.x).abs() < half && (p.y - centre.y).abs() < half && (p.z - centre.z).abs() < half {
             previous
         } else {
             self.nearest_cell(p)
+        }
+    }
+
+    /// The position of `c` for [`Grid::nearest_cell_near`]: NaN when `c` is
+    /// off the grid.
+    pub fn cell_centre(&self, c: Cell) -> Point3<f64> {
+        if self.contains(c) {
+            self.position(c)
+        } else {
+            Point3::new(f64::NAN, f64::NAN, f64::NAN)
         }
     }
 
@@ -275,7 +282,7 @@ mod tests {
         ) {
             let g = Grid { origin: [-2.0, 0.0, 2.0], size: [2, 2, 2], spacing: 1.0 };
             let p = Point3::new(x, y, z);
-            proptest::prop_assert_eq!(g.nearest_cell_from(&p, Cell::new(ix, iy, iz)), g.nearest_cell(&p));
+            proptest::prop_assert_eq!(g.nearest_cell_near(&p, Cell::new(ix, iy, iz), &g.cell_centre(Cell::new(ix, iy, iz))), g.nearest_cell(&p));
         }
     }
 }

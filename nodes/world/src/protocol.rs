@@ -284,6 +284,10 @@ pub struct ActionServerProtocol {
     positions: Vec<Point3<f64>>,
     /// The way-points of the current tick.
     cells: Vec<Cell>,
+    /// Where each of `cells` is ([`crate::grid::Grid::cell_centre`]); filled at the
+    /// first tick, and after a restart.
+    #[serde(skip)]
+    centres: Vec<Point3<f64>>,
     /// The direction field of each UAV's state at the current tick.
     directions: Vec<Direction>,
     /// The current tick's time; below 0 before the first.
@@ -333,6 +337,7 @@ impl ActionServerProtocol {
             arriving: vec![VecDeque::new(); uavs],
             positions: vec![Point3::origin(); uavs],
             cells: vec![Cell::new(-1, -1, -1); uavs],
+            centres: Vec::new(),
             directions: vec![Direction::None; uavs],
             now: -1.0,
             goals: vec![None; uavs],
@@ -536,12 +541,19 @@ impl ActionServerProtocol {
     fn tick(&mut self, t: f64) {
         self.now = t;
         let grid = &self.core.world().config().grid;
+        if self.centres.len() != self.cells.len() {
+            self.centres = self.cells.iter().map(|&c| grid.cell_centre(c)).collect();
+        }
         let mut moved_cell = false;
-        for ((p, c), l) in self.positions.iter_mut().zip(&mut self.cells).zip(&self.latest) {
+        let tracked = self.positions.iter_mut().zip(&mut self.cells).zip(&mut self.centres);
+        for (((p, c), centre), l) in tracked.zip(&self.latest) {
             *p = l.expect("a complete tick").1;
-            let cell = grid.nearest_cell_from(p, *c);
-            moved_cell |= cell != *c;
-            *c = cell;
+            let cell = grid.nearest_cell_near(p, *c, centre);
+            if cell != *c {
+                moved_cell = true;
+                *c = cell;
+                *centre = grid.cell_centre(cell);
+            }
         }
         // With two UAVs the direction depends on the way-points alone; with
         // more, on the distances too.
