@@ -286,6 +286,11 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                     resend_at = tokio::time::Instant::now() + resend_gap;
                 }
                 Some(sample) = clock.next() => {
+                    // As with an acknowledgement: a setpoint that came
+                    // before this tick's clock is applied before the step,
+                    // whichever branch `select!` polled first (the bench
+                    // saw the clock taken first in 6 % of its ticks).
+                    take_waiting_setpoints(&ros, &setpoint_subs, &mut protocol);
                     ros.accept_sample(sample, format_args!("/clock"), |c| {
                         protocol.handle_clock(seconds(&c.clock));
                         Ok(())
