@@ -282,7 +282,8 @@ mod tests {
         ) {
             let g = Grid { origin: [-2.0, 0.0, 2.0], size: [2, 2, 2], spacing: 1.0 };
             let p = Point3::new(x, y, z);
-            proptest::prop_assert_eq!(g.nearest_cell_near(&p, Cell::new(ix, iy, iz), &g.cell_centre(Cell::new(ix, iy, iz))), g.nearest_cell(&p));
+            let previous = Cell::new(ix, iy, iz);
+            proptest::prop_assert_eq!(g.nearest_cell_near(&p, previous, &g.cell_centre(previous)), g.nearest_cell(&p));
         }
     }
 }
