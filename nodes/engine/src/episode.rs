@@ -253,7 +253,7 @@ impl Engine {
     // The protocols' per-tick entry points (`handle_tick`, `handle_tick_ack`,
     // the laws, a move's end, `handle_state`) are `#[inline]` in their
     // crates, so that this loop compiles as one piece, as fat LTO would
-    // build it: about 7 % of the instructions (BENCHMARKS.md).
+    // build it: about 6 % of the instructions (BENCHMARKS.md).
     fn begin_tick(&mut self, observer: &mut (impl EpisodeObserver + ?Sized)) {
         if !self.started {
             self.started = true;
