@@ -135,6 +135,21 @@ impl World {
         }
     }
 
+    /// A simulated time before which no bubble's [`World::time_reward`] can
+    /// change from what it is at `t`, unless the world changes (a pop, a
+    /// relapse, a model added or deleted): the earliest end of a recent
+    /// pop, a little early; infinity when no pop is recent.
+    pub fn time_rewards_hold_until(&self, t: f64) -> f64 {
+        // 1e-6 s early: far above the rounding of `time_reward`'s test,
+        // far below a tick.
+        let recent = self.config.recent_pop_s;
+        self.bubbles
+            .iter()
+            .filter_map(|b| b.popped_at.filter(|&at| !b.available && t - at + TIME_EPSILON < recent))
+            .map(|at| at + recent - TIME_EPSILON - 1e-6)
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Applies the laws at time `t` to the UAVs' measured positions, in the
     /// order of SPEC section 1: collisions, pops, relapses.
     #[inline]

@@ -310,6 +310,10 @@ pub struct ActionServerProtocol {
     /// resumed server compares.
     #[serde(skip)]
     compared: Option<(u64, u64)>,
+    /// Before this simulated time, and at the revision of `compared`, the
+    /// time code is the one compared ([`crate::laws::World::time_rewards_hold_until`]).
+    #[serde(skip)]
+    time_code_until: f64,
     /// Whether a UAV's way-point changed since the states were compared.
     #[serde(skip)]
     cells_changed: bool,
@@ -348,6 +352,7 @@ impl ActionServerProtocol {
             published: vec![None; uavs],
             compared: None,
             cells_changed: false,
+            time_code_until: f64::NEG_INFINITY,
             next_bubbles: 0.0,
             next_markers: 0.0,
             bubbles_dirty: true,
@@ -751,7 +756,15 @@ impl ActionServerProtocol {
             return;
         }
         let world = self.core.world();
-        let time_code = StateSpace::time_code((0..world.bubbles().len()).map(|i| world.time_reward(i, t)));
+        // The time code changes with the revision, or when a recent pop
+        // stops being recent: on most ticks neither.
+        let time_code = match self.compared {
+            Some((revision, code)) if revision == self.revision && t < self.time_code_until => code,
+            _ => {
+                self.time_code_until = world.time_rewards_hold_until(t);
+                StateSpace::time_code((0..world.bubbles().len()).map(|i| world.time_reward(i, t)))
+            }
+        };
         // Every field of a state follows from the way-points, the time code,
         // the directions (from the way-points alone with two UAVs), the
         // targets and the collisions. A target changes only when a goal

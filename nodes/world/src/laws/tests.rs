@@ -111,3 +111,21 @@ fn many_bubbles_pop_in_index_order() {
     let popped: Vec<usize> = out.pops.iter().map(|p| p.bubble).collect();
     assert_eq!(popped, vec![44, 45, 54, 55]);
 }
+
+#[test]
+fn time_rewards_hold_until_the_earliest_recent_pop_ends() {
+    let mut w = World::new(&thesis_world(), 1);
+    assert_eq!(w.time_rewards_hold_until(0.0), f64::INFINITY, "no pop");
+    w.delete_model("bubble_1", 1.0).unwrap();
+    w.delete_model("bubble_2", 1.5).unwrap();
+    // recent_pop_s = 2: bubble_1 stops being recent at 3.0, bubble_2 at 3.5.
+    let until = w.time_rewards_hold_until(1.5);
+    assert!(until < 3.0 && until > 3.0 - 1e-5, "{until}");
+    let rewards = |t| (0..3).map(|i| w.time_reward(i, t)).collect::<Vec<_>>();
+    assert_eq!(rewards(until - 1e-9), rewards(1.5), "held up to it");
+    assert_ne!(rewards(3.0), rewards(1.5), "bubble_1 popped a while ago at 3.0");
+    // Once bubble_1 is past, bubble_2 sets the bound; once both are, none.
+    let until = w.time_rewards_hold_until(3.0);
+    assert!(until < 3.5 && until > 3.5 - 1e-5, "{until}");
+    assert_eq!(w.time_rewards_hold_until(3.5), f64::INFINITY);
+}
