@@ -143,9 +143,9 @@ impl World {
         // 1e-6 s early: far above the rounding of `time_reward`'s test,
         // far below a tick.
         let recent = self.config.recent_pop_s;
-        self.bubbles
-            .iter()
-            .filter_map(|b| b.popped_at.filter(|&at| !b.available && t - at + TIME_EPSILON < recent))
+        (0..self.bubbles.len())
+            .filter(|&i| self.time_reward(i, t) == TimeReward::RecentlyPopped)
+            .filter_map(|i| self.bubbles[i].popped_at)
             .map(|at| at + recent - TIME_EPSILON - 1e-6)
             .fold(f64::INFINITY, f64::min)
     }
