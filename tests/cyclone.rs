@@ -103,6 +103,7 @@ fn a_cyclone_client_calls_the_bubble_services_with_the_cyclone_mapping() {
     let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
     let got = json(&peer(domain, "services", "0"));
     let r = got.as_array().unwrap();
+    assert!(r.iter().all(|reply| !reply.is_null()), "a call got no reply: {got}");
     let ok = |i: usize| r[i]["success"].as_bool().unwrap();
     let msg = |i: usize| r[i]["status_message"].as_str().unwrap().to_owned();
     assert!(!ok(0) && msg(0).contains("no bubble named 'bubble_9'"), "{got}");
@@ -110,6 +111,20 @@ fn a_cyclone_client_calls_the_bubble_services_with_the_cyclone_mapping() {
     assert!(!ok(2) && msg(2).contains("already popped"), "{got}");
     assert!(!ok(3) && msg(3).contains("not the registered place"), "{got}");
     assert!(ok(4), "{got}");
+}
+
+/// A server answers once its reply writer has matched the client's reply
+/// reader, not before (as rmw_cyclonedds and rmw_fastrtps do, waiting up to
+/// 100 ms): a client's endpoints are discovered one by one, so a request can
+/// come before its reader is known, and a volatile reply written then would
+/// never arrive. The ros2-client patch in `Server::send_response`.
+#[test]
+fn a_reply_waits_for_the_clients_reply_reader() {
+    let domain = domain(6);
+    let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", "service_mapping:=cyclone"]);
+    let got = json(&peer(domain, "late_reader", "0.02"));
+    let reply = got["reply"].as_str().unwrap_or_else(|| panic!("no reply: {got}"));
+    assert!(reply.contains("no bubble named 'bubble_9'"), "{got}");
 }
 
 #[test]

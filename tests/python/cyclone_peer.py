@@ -16,6 +16,8 @@ usage: cyclone_peer.py MSGS_DIR MODE SECONDS   (domain: ROS_DOMAIN_ID)
           transient-local status topic): one the server must reject, one
           it must carry out, one it cancels (cancel_goal, action_msgs's
           CancelGoal); prints replies, feedback, statuses and results.
+  late_reader: writes one /delete_model request, and makes its reply
+          reader SECONDS later; prints the reply it got, or null.
   readme: runs the `ros2 service call` and `ros2 action send_goal` lines
           of the README given as argv[4], as those commands would under
           rmw_cyclonedds: each YAML payload filled into its type (the
@@ -72,6 +74,18 @@ class Client:
         self.writer = DataWriter(dp, Topic(dp, f'rq{name}Request', self.request_t, qos=stream), qos=stream)
         self.reader = DataReader(dp, Topic(dp, f'rr{name}Reply', reply_t, qos=stream), qos=stream)
 
+    def wait_for_service(self, total=20):
+        """As rclpy's `wait_for_service`: until this client's request writer
+        and reply reader have matched the server's endpoints (a request
+        written before is lost), at most `total` seconds."""
+        end = time.time() + total
+        while time.time() < end:
+            if self.writer.get_publication_matched_status().current_count > 0 and \
+                    self.reader.get_subscription_matched_status().current_count > 0:
+                return True
+            time.sleep(0.01)
+        return False
+
     def call(self, total, each, poll=lambda: None, **fields):
         """The reply to a request sent every `each` seconds for at most
         `total` (the first may be lost before the server has matched), or
@@ -125,6 +139,8 @@ elif mode == 'services':
     clients = {srv: Client(f'/{name}', f'perpetua_msgs/srv/{srv}')
                for srv, name in (('DeleteModel', 'delete_model'), ('AddModel', 'add_model'))}
     point_t = types.get('geometry_msgs/msg/Point')
+    for c in clients.values():
+        c.wait_for_service()
 
     def call(srv, retry, **fields):
         rep = clients[srv].call(20, 0.5, **fields) if retry else clients[srv].call(5, 5, **fields)
@@ -143,6 +159,8 @@ elif mode == 'action':
     clients = {part: Client(base + part, 'action_msgs/srv/CancelGoal' if part == 'cancel_goal'
                             else f"{action}_{''.join(w.title() for w in part.split('_'))}")
                for part in ('send_goal', 'get_result', 'cancel_goal')}
+    for c in clients.values():
+        c.wait_for_service()
     feedback = reader(base + 'feedback', f'{action}_FeedbackMessage', stream)
     status = reader(base + 'status', 'action_msgs/msg/GoalStatusArray', latched)
     uuid_t, point_t, goal_t = (types.get(n) for n in (
@@ -202,6 +220,24 @@ elif mode == 'action':
         watch()
         time.sleep(0.01)
     print(json.dumps(got))
+elif mode == 'late_reader':
+    # A client whose reply reader joins SECONDS after its request went out,
+    # as a client whose endpoints the server discovers one by one: the
+    # server must not answer before it has matched that reader.
+    request_t = types.cyclone_service('perpetua_msgs/srv/DeleteModel_Request')
+    reply_t = types.cyclone_service('perpetua_msgs/srv/DeleteModel_Response')
+    writer = DataWriter(dp, Topic(dp, 'rq/delete_modelRequest', request_t, qos=stream), qos=stream)
+    end = time.time() + 20
+    while time.time() < end and writer.get_publication_matched_status().current_count == 0:
+        time.sleep(0.01)
+    writer.write(request_t(client_guid=Client.guid, sequence=1, name='bubble_9'))
+    time.sleep(seconds)
+    reader = DataReader(dp, Topic(dp, 'rr/delete_modelReply', reply_t, qos=stream), qos=stream)
+    reply, end = None, time.time() + 5
+    while reply is None and time.time() < end:
+        reply = next((r.status_message for r in reader.take(N=10) if r.sequence == 1), None)
+        time.sleep(0.005)
+    print(json.dumps({'reply': reply}))
 elif mode == 'parameters':
     client = Client('/physics/get_parameters', 'rcl_interfaces/srv/GetParameters')
     poses = reader('/uav_0/pose', 'geometry_msgs/msg/PoseStamped', stream)

@@ -3,7 +3,10 @@ use std::{
   error::Error,
   fmt,
   pin::Pin,
-  sync::{Arc, Mutex},
+  sync::{
+    Arc, Mutex,
+    atomic::{AtomicBool, Ordering},
+  },
 };
 
 use futures::{
@@ -127,6 +130,8 @@ pub struct Spinner {
 
   readers_to_remote_writers: Arc<Mutex<BTreeMap<GUID, BTreeSet<GUID>>>>,
   writers_to_remote_readers: Arc<Mutex<BTreeMap<GUID, BTreeSet<GUID>>>>,
+  // perpetua patch: true while `spin` runs (see `RemoteReaders`).
+  spinning: Arc<AtomicBool>,
   // Keep track of ros_discovery_info
   external_nodes: Arc<Mutex<BTreeMap<Gid, Vec<NodeEntitiesInfo>>>>,
   status_event_senders: Arc<Mutex<Vec<async_channel::Sender<NodeEvent>>>>,
@@ -155,6 +160,8 @@ where
 impl Spinner {
   pub async fn spin(self) -> CreateResult<()> {
     info!("Starting Spinner for {}", self.fully_qualified_node_name);
+    // perpetua patch: the match maps are kept up to date from here on.
+    let _spinning = SpinningFlag::raise(&self.spinning);
     let dds_status_listener = self.ros_context.domain_participant().status_listener();
     let dds_status_stream = dds_status_listener.as_async_status_stream();
     pin_mut!(dds_status_stream);
@@ -527,6 +534,8 @@ pub struct Node {
   // Map values are lists of matched Publishers / Subscriptions.
   readers_to_remote_writers: Arc<Mutex<BTreeMap<GUID, BTreeSet<GUID>>>>,
   writers_to_remote_readers: Arc<Mutex<BTreeMap<GUID, BTreeSet<GUID>>>>,
+  // perpetua patch: true while the Spinner runs (see `RemoteReaders`).
+  spinning: Arc<AtomicBool>,
 
   // Keep track of ros_discovery_info
   external_nodes: Arc<Mutex<BTreeMap<Gid, Vec<NodeEntitiesInfo>>>>,
@@ -581,6 +590,7 @@ impl Node {
       writers: BTreeSet::new(),
       readers_to_remote_writers: Arc::new(Mutex::new(BTreeMap::new())),
       writers_to_remote_readers: Arc::new(Mutex::new(BTreeMap::new())),
+      spinning: Arc::new(AtomicBool::new(false)),
       external_nodes: Arc::new(Mutex::new(BTreeMap::new())),
       suppress_node_info_updates: false,
       stop_spin_sender: None,
@@ -734,6 +744,7 @@ impl Node {
       stop_spin_receiver,
       readers_to_remote_writers: Arc::clone(&self.readers_to_remote_writers),
       writers_to_remote_readers: Arc::clone(&self.writers_to_remote_readers),
+      spinning: Arc::clone(&self.spinning),
       external_nodes: Arc::clone(&self.external_nodes),
       status_event_senders: Arc::clone(&self.status_event_senders),
       sim_time: Arc::clone(&self.sim_time),
@@ -751,6 +762,15 @@ impl Node {
   /// do.
   pub fn have_spinner(&self) -> bool {
     self.stop_spin_sender.is_some()
+  }
+
+  /// perpetua patch: the remote readers matched to this node's writers, as
+  /// the Spinner keeps them (see `RemoteReaders`).
+  pub(crate) fn remote_readers(&self) -> RemoteReaders {
+    RemoteReaders {
+      writers_to_remote_readers: Arc::clone(&self.writers_to_remote_readers),
+      spinning: Arc::clone(&self.spinning),
+    }
   }
 
   // Generates ROS2 node info from added readers and writers.
@@ -1689,6 +1709,67 @@ impl Future for WriterWait<'_> {
           }
         }
       }
+    }
+  }
+}
+
+/// perpetua patch: `Spinner::spin` raises this flag while it runs.
+struct SpinningFlag(Arc<AtomicBool>);
+
+impl SpinningFlag {
+  fn raise(flag: &Arc<AtomicBool>) -> Self {
+    flag.store(true, Ordering::Release);
+    SpinningFlag(Arc::clone(flag))
+  }
+}
+
+impl Drop for SpinningFlag {
+  fn drop(&mut self) {
+    self.0.store(false, Ordering::Release);
+  }
+}
+
+/// perpetua patch: which remote readers a node's writers have matched, as
+/// the Spinner learns it from DDS discovery. A service server asks it
+/// before it answers (`Server::send_response`).
+#[derive(Clone)]
+pub(crate) struct RemoteReaders {
+  writers_to_remote_readers: Arc<Mutex<BTreeMap<GUID, BTreeSet<GUID>>>>,
+  spinning: Arc<AtomicBool>,
+}
+
+impl RemoteReaders {
+  /// Waits, at most `max_wait`, until `writer` has matched a reader of the
+  /// participant whose GUID starts with the first 8 bytes of `client`;
+  /// false if it had not by then. Only those 8 bytes are compared: they are
+  /// all the Cyclone request header keeps of the client's GUID (the rest is
+  /// the request writer's own). Without a running Spinner nothing updates
+  /// the map, so this answers true at once.
+  pub(crate) fn wait_for_client(
+    &self,
+    writer: GUID,
+    client: Gid,
+    max_wait: std::time::Duration,
+  ) -> bool {
+    let client = client.to_bytes16();
+    let deadline = std::time::Instant::now() + max_wait;
+    loop {
+      if !self.spinning.load(Ordering::Acquire) {
+        return true;
+      }
+      let matched = self
+        .writers_to_remote_readers
+        .lock()
+        .unwrap()
+        .get(&writer)
+        .is_some_and(|readers| readers.iter().any(|r| r.to_bytes()[..8] == client[..8]));
+      if matched {
+        return true;
+      }
+      if std::time::Instant::now() >= deadline {
+        return false;
+      }
+      std::thread::sleep(std::time::Duration::from_millis(1));
     }
   }
 }

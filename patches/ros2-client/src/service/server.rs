@@ -14,7 +14,7 @@ use crate::{
   error::{CreateResult, ReadError, ReadResult, WriteError, WriteResult},
   message::Message,
   message_info::MessageInfo,
-  node::Node,
+  node::{Node, RemoteReaders},
   qos::QosProfile,
   service::*,
 };
@@ -30,7 +30,14 @@ where
   service_mapping: ServiceMapping,
   request_receiver: SimpleDataReaderR<RequestWrapper<Req>>,
   response_sender: DataWriterR<ResponseWrapper<Resp>>,
+  // perpetua patch: to wait for the client's response reader (see
+  // `send_response`).
+  remote_readers: RemoteReaders,
 }
+
+/// perpetua patch: how long `send_response` waits for the client's response
+/// reader to be matched, as rmw_cyclonedds and rmw_fastrtps do (100 ms).
+const RESPONSE_READER_WAIT: std::time::Duration = std::time::Duration::from_millis(100);
 
 impl<Req, Resp> Server<Req, Resp>
 where
@@ -65,6 +72,7 @@ where
       service_mapping,
       request_receiver,
       response_sender,
+      remote_readers: node.remote_readers(),
     })
   }
 
@@ -88,7 +96,24 @@ where
 
   /// Send response to request by Client.
   /// rmw_req_id identifies request being responded.
+  ///
+  /// perpetua patch: first waits, at most 100 ms, until the response writer
+  /// has matched the client's response reader, as rmw_cyclonedds
+  /// (`check_for_response_reader`) and rmw_fastrtps do. A client sends its
+  /// request once its own endpoints have matched ours (`wait_for_service`),
+  /// which can be before this writer has matched its reader; a response
+  /// written then is never delivered (volatile), and the call is lost. The
+  /// response is written after the wait in any case. `async_send_response`
+  /// does not wait: the Spinner answers the parameter services with it,
+  /// and while it waits nothing would update the match map.
   pub fn send_response(&self, rmw_req_id: RmwRequestId, response: Resp) -> WriteResult<(), ()> {
+    if !self.remote_readers.wait_for_client(
+      self.response_sender.guid(),
+      rmw_req_id.writer_gid,
+      RESPONSE_READER_WAIT,
+    ) {
+      debug!("send_response: no response reader of the client {rmw_req_id:?} matched in 100 ms");
+    }
     let resp_wrapper = ResponseWrapper::<Resp>::new(
       self.service_mapping,
       rmw_req_id,
