@@ -16,6 +16,7 @@ use perpetua_physics::{Pacing, PhysicsOutput, PhysicsProtocol, PhysicsSim, RunAh
 use ros2_client::log::LogLevel;
 use ros2_client::ros2::WriteError;
 use ros2_client::ParameterValue as P;
+use ros2_client::Publisher;
 
 use crate::checkpoint::Checkpoint;
 use crate::graph::{latched_qos, point3, seconds, stream_qos, time, uav_topic};
@@ -209,6 +210,25 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 }
                 PhysicsOutput::Finished { t } => {
                     ros.log(LogLevel::Info, &format!("episode over at t = {t:.2} s"));
+                    // The last ticks reach every reliable reader before the
+                    // node leaves: a reader that lost a sample holds back
+                    // the later ones until it is repaired, and RustDDS drops
+                    // a writer without lingering (Cyclone lingers up to 1 s,
+                    // its WriterLingerDuration).
+                    let until = std::time::Instant::now() + LAST_TICK_LINGER;
+                    let mut acknowledged = pose_pubs.iter().all(|p| acknowledged_by(p, until));
+                    if let Some(c) = &clock_pub {
+                        acknowledged &= acknowledged_by(c, until);
+                    }
+                    if !acknowledged {
+                        ros.log(
+                            LogLevel::Warn,
+                            &format!(
+                                "a reader of the poses or /clock had not acknowledged the last tick after {} s; leaving",
+                                LAST_TICK_LINGER.as_secs_f64()
+                            ),
+                        );
+                    }
                     return Ok(true);
                 }
             }
@@ -350,6 +370,17 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
 /// warning at the 1st, 2nd, 4th, 8th ... drop: these are streams, the next
 /// tick supersedes it, and in lockstep the unacknowledged tick's poses are
 /// sent again. Any other failure to publish stops the node.
+/// How long the node waits, at the episode's end, for its last tick to be
+/// acknowledged by every reliable reader.
+const LAST_TICK_LINGER: Duration = Duration::from_secs(1);
+
+/// Whether every reliable reader of `publisher` has acknowledged all it
+/// wrote, waiting until `until` at most.
+fn acknowledged_by<M: serde::Serialize>(publisher: &Publisher<M>, until: std::time::Instant) -> bool {
+    let left = until.saturating_duration_since(std::time::Instant::now());
+    matches!(publisher.wait_for_acknowledgments(left), Ok(true))
+}
+
 fn dropped_or_fatal<D: std::fmt::Debug>(
     ros: &RosNode,
     dropped: &std::cell::Cell<u64>,

@@ -41,6 +41,19 @@ impl<M: Serialize> Publisher<M> {
     self.datawriter.assert_liveliness().map_err(Into::into)
   }
 
+  /// perpetua patch: RustDDS's `DataWriter::wait_for_acknowledgments`: waits,
+  /// at most `max_wait`, until every matched reliable reader has
+  /// acknowledged every sample written so far; `Ok(false)` if some had not
+  /// by then. A node that leaves right after its last sample calls it first:
+  /// a reliable reader that lost a sample holds back the later ones until it
+  /// is repaired, which a writer gone can no longer do.
+  pub fn wait_for_acknowledgments(&self, max_wait: std::time::Duration) -> WriteResult<bool, ()> {
+    self
+      .datawriter
+      .wait_for_acknowledgments(max_wait)
+      .map_err(Into::into)
+  }
+
   pub fn guid(&self) -> rustdds::GUID {
     self.datawriter.guid()
   }
