@@ -131,9 +131,66 @@ pub fn until<T>(what: &str, secs: u64, mut f: impl FnMut() -> Option<T>) -> T {
         if let Some(v) = f() {
             return v;
         }
-        assert!(Instant::now() < deadline, "timed out after {secs} s waiting for {what}");
+        if Instant::now() >= deadline {
+            eprint!("{}", stacks_of_descendants());
+            panic!("timed out after {secs} s waiting for {what}");
+        }
         std::thread::sleep(Duration::from_millis(10));
     }
+}
+
+/// What every process this test started is doing: each one's command
+/// line, and its threads' stacks (gdb, if installed; else each thread's
+/// name and kernel wait channel). Printed when a wait times out, so that a
+/// hang seen once in a hundred runs can be read afterwards.
+pub fn stacks_of_descendants() -> String {
+    use std::fmt::Write as _;
+    let parent_of = |pid: u32| -> Option<u32> {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        // pid (comm) state ppid ...: the name may hold spaces, so read past
+        // its closing parenthesis.
+        stat[stat.rfind(')')? + 2..].split(' ').nth(1)?.parse().ok()
+    };
+    let all: Vec<u32> = std::fs::read_dir("/proc")
+        .map(|d| d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok()).collect())
+        .unwrap_or_default();
+    let mut family = vec![std::process::id()];
+    let mut grew = true;
+    while grew {
+        grew = false;
+        for &pid in &all {
+            if !family.contains(&pid) && parent_of(pid).is_some_and(|p| family.contains(&p)) {
+                family.push(pid);
+                grew = true;
+            }
+        }
+    }
+    let mut out = String::new();
+    for &pid in &family[1..] {
+        let command = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        let command = String::from_utf8_lossy(&command).replace('\0', " ");
+        let _ = writeln!(out, "--- process {pid}: {command}");
+        let gdb = Command::new("gdb")
+            .args(["-p", &pid.to_string(), "-batch", "-nx", "-ex", "thread apply all bt 16"])
+            .stdin(Stdio::null())
+            .output();
+        match gdb {
+            Ok(o) if o.status.success() => out.push_str(&String::from_utf8_lossy(&o.stdout)),
+            _ => {
+                for task in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+                    let read = |f: &str| std::fs::read_to_string(task.path().join(f)).unwrap_or_default();
+                    let _ = writeln!(
+                        out,
+                        "thread {:?}: {} waiting in {}",
+                        task.file_name(),
+                        read("comm").trim(),
+                        read("wchan")
+                    );
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Drains a subscription into `out`.
