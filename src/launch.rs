@@ -92,7 +92,7 @@ impl NodeCommand {
         if self.quiet {
             cmd.stderr(std::process::Stdio::null());
         }
-        die_with_parent(&mut cmd);
+        perpetua::die_with_parent(&mut cmd);
         cmd.spawn().with_context(|| format!("starting node {name}"))
     }
 }
@@ -297,28 +297,6 @@ pub(crate) fn spawn(
 /// again: it is failing, not being killed.
 const RESPAWN_LIMIT: usize = 20;
 const RESPAWN_WINDOW: Duration = Duration::from_secs(10);
-
-/// Makes the child get SIGTERM when this process dies, whatever kills it
-/// (SIGKILL included), so that no node outlives its launcher; the node
-/// then leaves the graph as on any SIGTERM.
-fn die_with_parent(cmd: &mut Command) {
-    use std::os::unix::process::CommandExt;
-    let parent = std::process::id() as libc::pid_t;
-    // SAFETY: prctl and getppid are async-signal-safe, as a function run
-    // between fork and exec must be.
-    unsafe {
-        cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            // The parent died before the death signal was armed.
-            if libc::getppid() != parent {
-                return Err(std::io::Error::other("the launcher is gone"));
-            }
-            Ok(())
-        });
-    }
-}
 
 /// Waits until the physics ends its episode (`Ok`), a node dies (`Err`
 /// naming it; with `respawn`, it is started again instead, unless it keeps

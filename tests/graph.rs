@@ -171,7 +171,9 @@ fn the_dds_engine_writes_the_experiments_outputs_and_agrees_with_the_in_process_
 #[test]
 fn the_launcher_says_which_node_died() {
     let domain = domain(2);
-    let child = std::process::Command::new(perpetua())
+    let mut command = std::process::Command::new(perpetua());
+    perpetua::die_with_parent(&mut command);
+    let child = command
         .args(["launch", "--duration", "300", "--rtf", "1", "--no-record"])
         .env("ROS_DOMAIN_ID", domain.to_string())
         .stderr(std::process::Stdio::piped())

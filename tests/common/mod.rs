@@ -55,8 +55,13 @@ pub fn start(domain: u16, args: &[&str]) -> Process {
 }
 
 /// Spawns `command` on `domain` with ROS 2's discovery range `range`
-/// (LOCALHOST or SUBNET), its log on the test's stderr.
+/// (LOCALHOST or SUBNET), its log on the test's stderr; it gets SIGTERM if
+/// the test process dies.
 pub fn spawn_on(mut command: Command, domain: u16, range: &str) -> Process {
+    // A test binary killed (a timeout, Ctrl-C) does not drop its processes:
+    // they would go on publishing on its domains, which a later binary may
+    // reuse.
+    perpetua::die_with_parent(&mut command);
     let child = command
         .env("ROS_DOMAIN_ID", domain.to_string())
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", range)
