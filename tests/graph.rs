@@ -56,13 +56,32 @@ fn an_episode_over_dds_moves_learns_pops_and_relapses() {
         assert!(Instant::now() < deadline, "the launch did not end");
         std::thread::sleep(Duration::from_millis(5));
     };
-    std::thread::sleep(Duration::from_millis(300));
+    assert!(status.success(), "perpetua launch failed: {status}");
+    // The bag is complete once the launch has ended: the observer waits
+    // until it has as many reward messages (the last may still be on their
+    // way), then takes what else came.
+    let recorded = perpetua_graph::bag::read(&bag_dir).unwrap();
+    let in_bag: Vec<Vec<RewardCollected>> = (0..2)
+        .map(|u| {
+            let topic = recorded.topics.iter().position(|t| t.name == format!("/uav{u}_reward_collected"));
+            recorded
+                .messages
+                .iter()
+                .filter(|m| Some(m.0) == topic)
+                .map(|m| perpetua_msgs::from_cdr(&m.2).unwrap())
+                .collect()
+        })
+        .collect();
+    until("the bag's reward messages at the observer", 10, || {
+        for u in 0..2 {
+            drain(&rewards[u], &mut rew[u]);
+        }
+        (0..2).all(|u| rew[u].len() >= in_bag[u].len()).then_some(())
+    });
     for u in 0..2 {
         drain(&telemetry[u], &mut tel[u]);
-        drain(&rewards[u], &mut rew[u]);
     }
     drain(&bubbles_sub, &mut bub);
-    assert!(status.success(), "perpetua launch failed: {status}");
 
     for u in 0..2 {
         let t = &tel[u];
@@ -95,17 +114,9 @@ fn an_episode_over_dds_moves_learns_pops_and_relapses() {
         }
     }
     // The recorder started by the launch has every reward message too.
-    let recorded = perpetua_graph::bag::read(&bag_dir).unwrap();
     assert!(recorded.complete, "the launch finished its bag");
     for (u, observed) in rew.iter().enumerate() {
-        let topic = recorded.topics.iter().position(|t| t.name == format!("/uav{u}_reward_collected"));
-        let in_bag: Vec<RewardCollected> = recorded
-            .messages
-            .iter()
-            .filter(|m| Some(m.0) == topic)
-            .map(|m| perpetua_msgs::from_cdr(&m.2).unwrap())
-            .collect();
-        assert_eq!(&in_bag, observed, "UAV {u}'s rewards in the bag");
+        assert_eq!(&in_bag[u], observed, "UAV {u}'s rewards in the bag");
     }
     let relapsed = rew.iter().flatten().filter(|r| {
         let t_pop = seconds(&r.header.stamp);
@@ -241,11 +252,14 @@ fn nodes_started_from_the_params_file_run_an_episode() {
         std::thread::sleep(Duration::from_millis(5));
     };
     assert!(status.success());
-    std::thread::sleep(Duration::from_millis(300));
-    for (u, sub) in subs.iter().enumerate() {
-        let seen = &mut seen[u];
-        drain(sub, seen);
-        assert!(seen.len() >= 4, "UAV {u}: {} decisions", seen.len());
+    // The last decisions' telemetry may still be on its way.
+    until("4 decisions of each UAV", 10, || {
+        for (u, sub) in subs.iter().enumerate() {
+            drain(sub, &mut seen[u]);
+        }
+        seen.iter().all(|s| s.len() >= 4).then_some(())
+    });
+    for seen in &seen {
         assert!(seen.iter().all(|m| m.algorithm == "q_htn"), "from params.yaml");
     }
 }
@@ -373,11 +387,13 @@ fn the_nodes_fly_an_episode_with_the_cyclone_service_mapping() {
         launch.0.try_wait().unwrap()
     });
     assert!(status.success());
-    std::thread::sleep(Duration::from_millis(300));
-    for (u, sub) in telemetry.iter().enumerate() {
-        drain(sub, &mut seen[u]);
-        // Every decision is a goal the action server accepted through the
-        // cyclone request/reply convention.
-        assert!(seen[u].len() >= 5, "UAV {u}: {} decisions", seen[u].len());
-    }
+    // Every decision is a goal the action server accepted through the
+    // cyclone request/reply convention; the last ones' telemetry may still
+    // be on its way.
+    until("5 decisions of each UAV", 10, || {
+        for (u, sub) in telemetry.iter().enumerate() {
+            drain(sub, &mut seen[u]);
+        }
+        seen.iter().all(|s| s.len() >= 5).then_some(())
+    });
 }
