@@ -152,11 +152,32 @@ fn step(m: &str) -> Move_Goal {
 }
 
 /// Waits until the action server publishes UAV 0's state (it is up and
-/// has a pose), then a little longer for the action's endpoints to match.
-fn wait_for_server(node: &mut Node) {
+/// has a pose), and until the client's services and feedback have matched
+/// the server's endpoints (as a ROS 2 client's `wait_for_server`).
+fn wait_for_server(node: &mut Node, client: &MoveClient) {
     let states = subscribe_all::<UavState>(node, "/uav_0");
     until("UAV 0's state", 30, || states.take().ok().flatten());
-    std::thread::sleep(Duration::from_millis(1500));
+    let node = &*node;
+    let matched = smol::future::zip(
+        smol::future::zip(
+            client.goal_client().wait_for_service(node),
+            client.result_client().wait_for_service(node),
+        ),
+        smol::future::zip(
+            client.cancel_client().wait_for_service(node),
+            client.feedback_subscription().wait_for_publisher(node),
+        ),
+    );
+    let timeout = async {
+        smol::Timer::after(Duration::from_secs(30)).await;
+        panic!("the move action's endpoints did not match in 30 s");
+    };
+    smol::block_on(smol::future::or(
+        async {
+            matched.await;
+        },
+        timeout,
+    ));
 }
 
 #[test]
@@ -166,7 +187,7 @@ fn a_move_goal_from_a_test_client_moves_the_uav_and_returns_the_state_reached() 
     let _physics = physics(domain, &[]);
     let mut node = test_node(domain, "move_caller");
     let client = move_client(&mut node);
-    wait_for_server(&mut node);
+    wait_for_server(&mut node, &client);
 
     let rosout = subscribe_all::<perpetua_msgs::rcl_interfaces::msg::Log>(&mut node, "/rosout");
     // Off the grid: x = -3 does not exist. The protocol has no field for
@@ -224,7 +245,7 @@ fn a_move_that_cannot_finish_is_aborted_after_the_timeout() {
     let _physics = physics(domain, &["-p", "set:=['physics.v_max=0.01']", "-p", "real_time_factor:=20.0"]);
     let mut node = test_node(domain, "timeout_caller");
     let client = move_client(&mut node);
-    wait_for_server(&mut node);
+    wait_for_server(&mut node, &client);
     let id = send(&client, step("move_backward")).expect("accepted");
     let (status, r) = result(&client, id, 30);
     assert_eq!(status, GoalStatusEnum::Aborted);
