@@ -365,11 +365,6 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     })?
 }
 
-/// A pose or clock sample that would block (a reliable reader lags, as
-/// they do when the physics runs flat out) is dropped and counted, with a
-/// warning at the 1st, 2nd, 4th, 8th ... drop: these are streams, the next
-/// tick supersedes it, and in lockstep the unacknowledged tick's poses are
-/// sent again. Any other failure to publish stops the node.
 /// How long the node waits, at the episode's end, for its last tick to be
 /// acknowledged by every reliable reader.
 const LAST_TICK_LINGER: Duration = Duration::from_secs(1);
@@ -381,6 +376,11 @@ fn acknowledged_by<M: serde::Serialize>(publisher: &Publisher<M>, until: std::ti
     matches!(publisher.wait_for_acknowledgments(left), Ok(true))
 }
 
+/// A pose or clock sample that would block (a reliable reader lags, as
+/// they do when the physics runs flat out) is dropped and counted, with a
+/// warning at the 1st, 2nd, 4th, 8th ... drop: these are streams, the next
+/// tick supersedes it, and in lockstep the unacknowledged tick's poses are
+/// sent again. Any other failure to publish stops the node.
 fn dropped_or_fatal<D: std::fmt::Debug>(
     ros: &RosNode,
     dropped: &std::cell::Cell<u64>,
