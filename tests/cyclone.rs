@@ -117,14 +117,25 @@ fn a_cyclone_client_calls_the_bubble_services_with_the_cyclone_mapping() {
 /// reader, not before (as rmw_cyclonedds and rmw_fastrtps do, waiting up to
 /// 100 ms): a client's endpoints are discovered one by one, so a request can
 /// come before its reader is known, and a volatile reply written then would
-/// never arrive. The ros2-client patch in `Server::send_response`.
+/// never arrive. The ros2-client patch in `Server::send_response`. Without
+/// it every attempt fails (the reply goes out a millisecond after the
+/// request, 20 ms before the reader exists); with it an attempt fails only
+/// if discovering the reader takes the rest of the 100 ms (a lost discovery
+/// datagram, repaired at the writer's next heartbeat, does), so the test
+/// makes up to three attempts, each a new client (a new participant).
 #[test]
 fn a_reply_waits_for_the_clients_reply_reader() {
     let domain = domain(6);
     let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", "service_mapping:=cyclone"]);
-    let got = json(&peer(domain, "late_reader", "0.02"));
-    let reply = got["reply"].as_str().unwrap_or_else(|| panic!("no reply: {got}"));
-    assert!(reply.contains("no bubble named 'bubble_9'"), "{got}");
+    let mut attempts = Vec::new();
+    for _ in 0..3 {
+        let got = json(&peer(domain, "late_reader", "0.02"));
+        if got["reply"].as_str().is_some_and(|m| m.contains("no bubble named 'bubble_9'")) {
+            return;
+        }
+        attempts.push(got);
+    }
+    panic!("no reply in three attempts: {attempts:?}");
 }
 
 #[test]
