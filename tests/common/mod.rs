@@ -150,21 +150,26 @@ pub fn until<T>(what: &str, secs: u64, mut f: impl FnMut() -> Option<T>) -> T {
 /// hang seen once in a hundred runs can be read afterwards.
 pub fn stacks_of_descendants() -> String {
     use std::fmt::Write as _;
+    // Every process with its parent, read once.
     let parent_of = |pid: u32| -> Option<u32> {
         let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
         // pid (comm) state ppid ...: the name may hold spaces, so read past
         // its closing parenthesis.
         stat[stat.rfind(')')? + 2..].split(' ').nth(1)?.parse().ok()
     };
-    let all: Vec<u32> = std::fs::read_dir("/proc")
-        .map(|d| d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok()).collect())
+    let parents: Vec<(u32, u32)> = std::fs::read_dir("/proc")
+        .map(|d| {
+            d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+                .filter_map(|pid| Some((pid, parent_of(pid)?)))
+                .collect()
+        })
         .unwrap_or_default();
     let mut family = vec![std::process::id()];
     let mut grew = true;
     while grew {
         grew = false;
-        for &pid in &all {
-            if !family.contains(&pid) && parent_of(pid).is_some_and(|p| family.contains(&p)) {
+        for &(pid, parent) in &parents {
+            if !family.contains(&pid) && family.contains(&parent) {
                 family.push(pid);
                 grew = true;
             }

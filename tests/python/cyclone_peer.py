@@ -56,6 +56,16 @@ def reader(topic, typename, qos):
     return DataReader(dp, Topic(dp, 'rt' + topic, types.get(typename), qos=qos), qos=qos)
 
 
+def wait_until(condition, total=20):
+    """Whether `condition()` came true within `total` seconds."""
+    end = time.time() + total
+    while time.time() < end:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return False
+
+
 def stamp(h):
     return h.stamp.sec + h.stamp.nanosec * 1e-9
 
@@ -78,13 +88,8 @@ class Client:
         """As rclpy's `wait_for_service`: until this client's request writer
         and reply reader have matched the server's endpoints (a request
         written before is lost), at most `total` seconds."""
-        end = time.time() + total
-        while time.time() < end:
-            if self.writer.get_publication_matched_status().current_count > 0 and \
-                    self.reader.get_subscription_matched_status().current_count > 0:
-                return True
-            time.sleep(0.01)
-        return False
+        return wait_until(lambda: self.writer.get_publication_matched_status().current_count > 0
+                          and self.reader.get_subscription_matched_status().current_count > 0, total)
 
     def call(self, total, each, poll=lambda: None, **fields):
         """The reply to a request sent every `each` seconds for at most
@@ -227,9 +232,7 @@ elif mode == 'late_reader':
     request_t = types.cyclone_service('perpetua_msgs/srv/DeleteModel_Request')
     reply_t = types.cyclone_service('perpetua_msgs/srv/DeleteModel_Response')
     writer = DataWriter(dp, Topic(dp, 'rq/delete_modelRequest', request_t, qos=stream), qos=stream)
-    end = time.time() + 20
-    while time.time() < end and writer.get_publication_matched_status().current_count == 0:
-        time.sleep(0.01)
+    wait_until(lambda: writer.get_publication_matched_status().current_count > 0)
     writer.write(request_t(client_guid=Client.guid, sequence=1, name='bubble_9'))
     time.sleep(seconds)
     reader = DataReader(dp, Topic(dp, 'rr/delete_modelReply', reply_t, qos=stream), qos=stream)

@@ -1732,7 +1732,6 @@ impl Drop for SpinningFlag {
 /// perpetua patch: which remote readers a node's writers have matched, as
 /// the Spinner learns it from DDS discovery. A service server asks it
 /// before it answers (`Server::send_response`).
-#[derive(Clone)]
 pub(crate) struct RemoteReaders {
   writers_to_remote_readers: Arc<Mutex<BTreeMap<GUID, BTreeSet<GUID>>>>,
   spinning: Arc<AtomicBool>,

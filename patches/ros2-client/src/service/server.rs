@@ -112,7 +112,9 @@ where
       rmw_req_id.writer_gid,
       RESPONSE_READER_WAIT,
     ) {
-      debug!("send_response: no response reader of the client {rmw_req_id:?} matched in 100 ms");
+      debug!(
+        "send_response: no response reader of the client {rmw_req_id:?} matched in {RESPONSE_READER_WAIT:?}"
+      );
     }
     let resp_wrapper = ResponseWrapper::<Resp>::new(
       self.service_mapping,
