@@ -159,8 +159,8 @@ fn proximity(max_bubbles: usize, repeats: usize) {
         let indexed = time_it(repeats, || {
             for _ in 0..rounds * 10 {
                 for q in &queries {
-                    black_box(index.for_each_within(q, r, |id, d| {
-                        black_box((id, d));
+                    black_box(index.for_each_within(q, r, |id, d2| {
+                        black_box((id, d2.sqrt()));
                     }));
                 }
             }

@@ -11,7 +11,7 @@ pub mod protocol;
 pub use protocol::{Pacing, PhysicsInputError, PhysicsOutput, PhysicsProtocol, RunAhead};
 
 use nalgebra::{Point3, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::{distr::Distribution, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -76,6 +76,7 @@ impl Body {
 
     /// One step of the controller and the dynamics; `noise` is a draw of
     /// N(0, 1) per axis.
+    #[inline]
     pub fn integrate(&mut self, params: &PhysicsParams, noise: Vector3<f64>) {
         let dt = params.dt;
         let error = self.target - self.position;
@@ -155,11 +156,13 @@ impl PhysicsSim {
     #[inline]
     pub fn step(&mut self) {
         for ((body, rng), pos) in self.bodies.iter_mut().zip(&mut self.noise).zip(&mut self.positions) {
-            let noise = Vector3::new(
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-            );
+            // The distribution's own `sample`, not `Rng::sample`: the same
+            // draws, and the compiler inlines this form (-10 M instructions
+            // in 8 episodes, BENCHMARKS.md).
+            let x: f64 = StandardNormal.sample(rng);
+            let y: f64 = StandardNormal.sample(rng);
+            let z: f64 = StandardNormal.sample(rng);
+            let noise = Vector3::new(x, y, z);
             body.integrate(&self.params, noise);
             *pos = body.position;
         }

@@ -161,6 +161,10 @@ impl World {
         outcome
     }
 
+    // The three laws run every tick, each from one place: inlined there
+    // (-4 M instructions in 8 episodes with the proximity index's
+    // squared distances, BENCHMARKS.md).
+    #[inline]
     fn count_collisions(&mut self, positions: &[Point3<f64>]) -> (u32, bool) {
         let limit2 = self.config.collision_distance.powi(2);
         let mut new = 0;
@@ -185,14 +189,15 @@ impl World {
         (new, changed)
     }
 
+    #[inline]
     fn apply_pops(&mut self, t: f64, positions: &[Point3<f64>], pops: &mut Vec<Pop>) {
         let r = self.config.acceptance_radius;
         self.candidates.clear();
         for (uav, p) in positions.iter().enumerate() {
             let (bubbles, candidates) = (&self.bubbles, &mut self.candidates);
-            self.index.for_each_within(p, r, |id, distance| {
+            self.index.for_each_within(p, r, |id, distance2| {
                 if bubbles[id as usize].available {
-                    candidates.push((id as usize, uav, distance));
+                    candidates.push((id as usize, uav, distance2.sqrt()));
                 }
             });
         }
@@ -212,6 +217,7 @@ impl World {
         }
     }
 
+    #[inline]
     fn apply_relapses(&mut self, t: f64, positions: &[Point3<f64>], relapses: &mut Vec<usize>) {
         let (r, relapse_time) = (self.config.acceptance_radius, self.config.relapse_time_s);
         let bubbles = &mut self.bubbles;

@@ -47,8 +47,11 @@ impl ProximityIndex {
         &self.by_x[lo..hi.max(lo)]
     }
 
-    /// Calls `found(id, distance)` for every point strictly closer than `r`
-    /// to `p`, in increasing x; returns the window size k that was checked.
+    /// Calls `found(id, squared distance)` for every point strictly closer
+    /// than `r` to `p`, in increasing x; returns the window size k that was
+    /// checked. The square root is the caller's: the laws take it only for
+    /// a bubble that can pop.
+    #[inline]
     pub fn for_each_within(&self, p: &Point3<f64>, r: f64, mut found: impl FnMut(u32, f64)) -> usize {
         if self.by_x.len() <= LINEAR_SCAN_MAX {
             // A few points: reading them all costs less than the two binary
@@ -60,7 +63,7 @@ impl ProximityIndex {
                     k += 1;
                     let d2 = (q - p).norm_squared();
                     if d2 < r2 {
-                        found(*id, d2.sqrt());
+                        found(*id, d2);
                     }
                 }
             }
@@ -71,7 +74,7 @@ impl ProximityIndex {
         for (q, id) in window {
             let d2 = (q - p).norm_squared();
             if d2 < r2 {
-                found(*id, d2.sqrt());
+                found(*id, d2);
             }
         }
         window.len()
