@@ -366,7 +366,16 @@ impl ControllerProtocol {
         }
     }
 
+    #[inline]
     fn try_decide(&mut self) {
+        // Most states come while the goal runs: nothing to decide.
+        if let Phase::Running { .. } = self.phase {
+            return;
+        }
+        self.try_decide_now();
+    }
+
+    fn try_decide_now(&mut self) {
         let ready = match self.phase {
             Phase::Start => !self.options.lockstep || self.my_first_turn(),
             Phase::Retry { at } => self.now + 1e-9 >= at,

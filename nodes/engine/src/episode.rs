@@ -279,40 +279,40 @@ impl Engine {
     fn deliver(&mut self, observer: &mut (impl EpisodeObserver + ?Sized)) -> Option<f64> {
         let mut ack = None;
         loop {
-            // Whether an output went into the server or a controller, which
-            // may answer with outputs of its own: else all are delivered
-            // (most ticks: an acknowledgement, maybe markers or bubbles).
-            let mut fed = false;
+            // Whether an output went into the server, which may answer with
+            // outputs of its own: else all are delivered (most ticks: an
+            // acknowledgement, maybe a state, markers or bubbles). What goes
+            // into a controller is answered below, in the same pass.
+            let mut fed_server = false;
             while let Some(out) = self.server.poll_output() {
                 observer.on_server_output(&out, &self.server);
                 if let ServerOutput::TickAck { t } = out {
                     ack = Some(t);
                 } else {
-                    fed |= self.deliver_server_output(out);
+                    self.deliver_server_output(out);
                 }
             }
             for uav in 0..self.controllers.len() {
                 while let Some(out) = self.controllers[uav].poll_output() {
                     observer.on_controller_output(&out, &self.controllers[uav]);
-                    fed |= self.deliver_controller_output(uav, out);
+                    fed_server |= self.deliver_controller_output(uav, out);
                 }
             }
-            if !fed {
+            if !fed_server {
                 return ack;
             }
         }
     }
 
-    /// Whether `out` went into a controller.
+    /// Delivers `out` to the physics, the controllers or the metrics.
     #[inline]
-    fn deliver_server_output(&mut self, out: ServerOutput) -> bool {
+    fn deliver_server_output(&mut self, out: ServerOutput) {
         match out {
             // The physics' outputs are the next tick's, taken by `begin_tick`.
             ServerOutput::Setpoint { uav, position } => {
                 self.physics
                     .handle_setpoint(uav, position)
                     .expect("the action server's setpoints are on the grid");
-                false
             }
             ServerOutput::State { uav } => {
                 let update = self.server.state_update(uav).expect("published");
@@ -320,26 +320,21 @@ impl Engine {
                     c.handle_state(update);
                 }
                 self.metrics.on_collisions(uav, self.server.core().world().uav_collisions()[uav]);
-                true
             }
-            ServerOutput::Reward { pop, .. } => {
-                self.metrics.on_pop(pop.uav);
-                false
-            }
+            ServerOutput::Reward { pop, .. } => self.metrics.on_pop(pop.uav),
             ServerOutput::GoalEnded { uav, goal } => {
                 let g = self.server.goal(uav, goal).expect("an ended goal is remembered");
                 self.failed_moves += u64::from(g.status == GoalStatus::Aborted);
                 let r = g.result.as_ref().expect("an ended goal has its result");
                 let (reward, state, t) = (r.result.reward, r.result.state.clone(), r.t);
                 self.controllers[uav].handle_result(reward, state, t);
-                true
             }
             ServerOutput::Bubbles
             | ServerOutput::Markers
             | ServerOutput::Feedback { .. }
             | ServerOutput::Statuses { .. }
             | ServerOutput::TickAck { .. }
-            | ServerOutput::Log { .. } => false,
+            | ServerOutput::Log { .. } => {}
         }
     }
 

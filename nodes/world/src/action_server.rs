@@ -310,8 +310,8 @@ impl ActionServer {
     /// Ends `uav`'s move if it is complete or has timed out at `t`.
     #[inline]
     pub fn finish_move(&mut self, uav: usize, t: f64, positions: &[Point3<f64>]) -> Option<MoveResult> {
-        let m = self.active[uav]?;
-        let outcome = self.outcome(uav, &m, t, positions);
+        let m = self.active[uav].as_ref()?;
+        let outcome = self.outcome(uav, m, t, positions);
         let end = if outcome.distance_left <= self.moves.waypoint_tolerance {
             MoveEnd::Reached
         } else if outcome.elapsed + TIME_EPSILON >= self.moves.move_timeout_s {
@@ -319,6 +319,7 @@ impl ActionServer {
         } else {
             return None;
         };
+        let m = *m;
         Some(self.end_move(uav, m, end, outcome, t, positions))
     }
 

@@ -501,10 +501,12 @@ impl ActionServerProtocol {
     /// earlier tick is still being assembled.
     #[inline]
     pub fn handle_tick(&mut self, t: f64, positions: &[Point3<f64>]) -> Result<(), String> {
+        // A finite sum has finite terms; a sum that overflows goes the
+        // careful way, which decides the same.
+        let sum: f64 = positions.iter().map(|p| p.x + p.y + p.z).sum();
         let direct = positions.len() == self.uav_count()
             && t > self.now
-            && t.is_finite()
-            && positions.iter().all(|p| p.iter().all(|v| v.is_finite()))
+            && (t + sum).is_finite()
             && self.arriving.iter().all(VecDeque::is_empty);
         if !direct {
             return positions.iter().enumerate().try_for_each(|(uav, p)| self.handle_pose(uav, t, *p));
@@ -775,7 +777,13 @@ impl ActionServerProtocol {
         self.compared = Some((self.revision, time_code));
         self.cells_changed = false;
         for uav in 0..self.uav_count() {
-            let state_now = || PublishedState {
+            let period = self.options.state_period_s;
+            let period_over =
+                self.published[uav].as_ref().is_none_or(|last| t - last.update.t + 1e-9 >= period);
+            if !period_over && !may_have_changed {
+                continue;
+            }
+            let now = PublishedState {
                 update: StateUpdate {
                     uav,
                     t,
@@ -785,17 +793,13 @@ impl ActionServerProtocol {
                 },
                 collisions: world.uav_collisions()[uav],
             };
-            let due = self.published[uav].is_none_or(|last| {
-                t - last.update.t + 1e-9 >= self.options.state_period_s
-                    || (may_have_changed && !last.same_fields(&state_now()))
-            });
-            if due {
-                let now = state_now();
-                self.published[uav] = Some(now);
-                self.outputs.push_back(ServerOutput::State { uav });
-                if let Some(g) = &self.goals[uav] {
-                    self.outputs.push_back(ServerOutput::Feedback { uav, goal: g.id });
-                }
+            if !period_over && self.published[uav].as_ref().is_some_and(|last| last.same_fields(&now)) {
+                continue;
+            }
+            self.published[uav] = Some(now);
+            self.outputs.push_back(ServerOutput::State { uav });
+            if let Some(g) = &self.goals[uav] {
+                self.outputs.push_back(ServerOutput::Feedback { uav, goal: g.id });
             }
         }
         let periodic = t + 1e-9 >= self.next_bubbles;
@@ -989,6 +993,10 @@ mod tests {
         by_tick.handle_tick(4.0, &at).unwrap();
         assert_eq!(outputs(&mut by_tick), tick(&mut by_pose, 4.0, &at));
         assert!(by_tick.handle_tick(4.04, &[p(f64::NAN, 0.0, 0.0), at[1]]).is_err());
+        // Finite poses whose sum overflows take the careful way, and are poses.
+        let far = [p(f64::MAX, f64::MAX, 2.0), at[1]];
+        by_tick.handle_tick(4.06, &far).unwrap();
+        assert_eq!(outputs(&mut by_tick), tick(&mut by_pose, 4.06, &far));
     }
 
     #[test]
