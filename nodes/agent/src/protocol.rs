@@ -263,6 +263,12 @@ impl ControllerProtocol {
         matches!(self.phase, Phase::Running { .. })
     }
 
+    /// Whether [`Self::poll_output`] has something.
+    #[inline]
+    pub fn has_output(&self) -> bool {
+        !self.outputs.is_empty()
+    }
+
     /// What to send, publish or log next.
     #[inline]
     pub fn poll_output(&mut self) -> Option<ControllerOutput> {

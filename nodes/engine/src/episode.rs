@@ -293,6 +293,9 @@ impl Engine {
                 }
             }
             for uav in 0..self.controllers.len() {
+                if !self.controllers[uav].has_output() {
+                    continue;
+                }
                 while let Some(out) = self.controllers[uav].poll_output() {
                     observer.on_controller_output(&out, &self.controllers[uav]);
                     fed_server |= self.deliver_controller_output(uav, out);

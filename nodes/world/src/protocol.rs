@@ -511,8 +511,9 @@ impl ActionServerProtocol {
         if !direct {
             return positions.iter().enumerate().try_for_each(|(uav, p)| self.handle_pose(uav, t, *p));
         }
-        for (latest, p) in self.latest.iter_mut().zip(positions) {
+        for ((latest, position), p) in self.latest.iter_mut().zip(&mut self.positions).zip(positions) {
             *latest = Some((t, *p));
+            *position = *p;
         }
         self.tick(t);
         Ok(())
@@ -531,8 +532,10 @@ impl ActionServerProtocol {
                 newest = newest.max(t);
             }
             if oldest == newest {
-                for (latest, queue) in self.latest.iter_mut().zip(&mut self.arriving) {
+                let assembled = self.latest.iter_mut().zip(&mut self.positions).zip(&mut self.arriving);
+                for ((latest, position), queue) in assembled {
                     *latest = queue.pop_front();
+                    *position = latest.expect("every queue had a pose").1;
                 }
                 self.tick(oldest);
             } else {
@@ -545,6 +548,7 @@ impl ActionServerProtocol {
         }
     }
 
+    /// Runs the tick at `t`, whose poses are in `positions` (and `latest`).
     fn tick(&mut self, t: f64) {
         self.now = t;
         let grid = &self.core.world().config().grid;
@@ -552,9 +556,7 @@ impl ActionServerProtocol {
             self.centres = self.cells.iter().map(|&c| grid.cell_centre(c)).collect();
         }
         let mut moved_cell = false;
-        let tracked = self.positions.iter_mut().zip(&mut self.cells).zip(&mut self.centres);
-        for (((p, c), centre), l) in tracked.zip(&self.latest) {
-            *p = l.expect("a complete tick").1;
+        for ((p, c), centre) in self.positions.iter().zip(&mut self.cells).zip(&mut self.centres) {
             let cell = grid.nearest_cell_near(p, *c, centre);
             if cell != *c {
                 moved_cell = true;
