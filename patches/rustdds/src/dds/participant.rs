@@ -1162,10 +1162,19 @@ impl Drop for DomainParticipantDisc {
 
     debug!("Waiting for Discovery join.");
     if let Ok(handle) = self.discovery_join_handle.try_recv() {
-      handle
-        .join()
-        .unwrap_or_else(|e| warn!("Failed to join discovery thread: {e:?}"));
-      debug!("Joined Discovery.");
+      // perpetua patch: Discovery holds the participant for a moment while
+      // it announces it (SPDP). If the application drops its last handle
+      // meanwhile, this drop runs on the discovery thread, which must not
+      // join itself (std panics: "Resource deadlock avoided"). It ends by
+      // itself on the StopDiscovery just sent.
+      if handle.thread().id() == std::thread::current().id() {
+        debug!("Dropped on the discovery thread: it stops by itself.");
+      } else {
+        handle
+          .join()
+          .unwrap_or_else(|e| warn!("Failed to join discovery thread: {e:?}"));
+        debug!("Joined Discovery.");
+      }
     }
   }
 }

@@ -1,0 +1,59 @@
+//! RustDDS's discovery thread holds its participant for a moment whenever
+//! it announces it (SPDP). A participant whose last handle the application
+//! drops then ends on the discovery thread, whose shutdown joined that very
+//! thread: std panicked ("failed to join thread: Resource deadlock
+//! avoided"), seen once in the ten-run loop as a node left the graph. The
+//! fix is in patches/rustdds (`DomainParticipantDisc::drop`).
+
+mod common;
+
+use std::net::Ipv4Addr;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+
+/// The threads of this process now.
+fn threads() -> usize {
+    std::fs::read_dir("/proc/self/task").map_or(0, |d| d.count())
+}
+
+#[test]
+fn a_participant_dropped_while_it_announces_itself_shuts_down_without_a_panic() {
+    let panics = Arc::new(AtomicUsize::new(0));
+    let counted = panics.clone();
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        counted.fetch_add(1, Ordering::SeqCst);
+        report(info);
+    }));
+    let before = threads();
+    let domain = common::domain(0);
+    // The first announcement comes 100 ms after the start; then, every
+    // 200 us, the discovery thread holds its participant a good part of
+    // the time: without the fix some of these drops end on it.
+    for _ in 0..10 {
+        let participants: Vec<_> = (0..10)
+            .map(|_| {
+                DomainParticipantBuilder::new(domain)
+                    .spdp_period(Duration::from_micros(200))
+                    .with_only_networks([Ipv4Addr::LOCALHOST])
+                    .build()
+                    .expect("a participant on loopback")
+            })
+            .collect();
+        std::thread::sleep(Duration::from_millis(120));
+        for (i, dp) in participants.into_iter().enumerate() {
+            std::thread::sleep(Duration::from_micros(50 + 37 * i as u64));
+            drop(dp);
+        }
+    }
+    // Each participant's threads end by themselves once it is gone.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while threads() > before && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(threads(), before, "every participant's threads ended");
+    assert_eq!(panics.load(Ordering::SeqCst), 0, "no thread panicked");
+}
