@@ -158,26 +158,18 @@ fn wait_for_server(node: &mut Node, client: &MoveClient) {
     let states = subscribe_all::<UavState>(node, "/uav_0");
     until("UAV 0's state", 30, || states.take().ok().flatten());
     let node = &*node;
-    let matched = smol::future::zip(
-        smol::future::zip(
-            client.goal_client().wait_for_service(node),
-            client.result_client().wait_for_service(node),
-        ),
-        smol::future::zip(
-            client.cancel_client().wait_for_service(node),
-            client.feedback_subscription().wait_for_publisher(node),
-        ),
-    );
+    // One after the other: each wait ends at once if its match came already.
+    let matched = async {
+        client.goal_client().wait_for_service(node).await;
+        client.result_client().wait_for_service(node).await;
+        client.cancel_client().wait_for_service(node).await;
+        client.feedback_subscription().wait_for_publisher(node).await;
+    };
     let timeout = async {
         smol::Timer::after(Duration::from_secs(30)).await;
         panic!("the move action's endpoints did not match in 30 s");
     };
-    smol::block_on(smol::future::or(
-        async {
-            matched.await;
-        },
-        timeout,
-    ));
+    smol::block_on(smol::future::or(matched, timeout));
 }
 
 #[test]

@@ -10,7 +10,7 @@ mod common;
 use std::net::Ipv4Addr;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 
@@ -50,10 +50,6 @@ fn a_participant_dropped_while_it_announces_itself_shuts_down_without_a_panic() 
         }
     }
     // Each participant's threads end by themselves once it is gone.
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while threads() > before && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    assert_eq!(threads(), before, "every participant's threads ended");
+    common::until("every participant's threads ended", 30, || (threads() == before).then_some(()));
     assert_eq!(panics.load(Ordering::SeqCst), 0, "no thread panicked");
 }

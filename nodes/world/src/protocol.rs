@@ -778,8 +778,8 @@ impl ActionServerProtocol {
             self.compared != Some((self.revision, time_code)) || self.cells_changed || self.uav_count() > 2;
         self.compared = Some((self.revision, time_code));
         self.cells_changed = false;
+        let period = self.options.state_period_s;
         for uav in 0..self.uav_count() {
-            let period = self.options.state_period_s;
             let period_over =
                 self.published[uav].as_ref().is_none_or(|last| t - last.update.t + 1e-9 >= period);
             if !period_over && !may_have_changed {

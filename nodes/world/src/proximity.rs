@@ -51,7 +51,6 @@ impl ProximityIndex {
     /// than `r` to `p`, in increasing x; returns the window size k that was
     /// checked. The square root is the caller's: the laws take it only for
     /// a bubble that can pop.
-    #[inline]
     pub fn for_each_within(&self, p: &Point3<f64>, r: f64, mut found: impl FnMut(u32, f64)) -> usize {
         if self.by_x.len() <= LINEAR_SCAN_MAX {
             // A few points: reading them all costs less than the two binary
