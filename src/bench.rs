@@ -255,7 +255,7 @@ fn bags(config: &Config, repeats: usize) -> anyhow::Result<()> {
 /// node's CPU.
 fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
     use crate::launch::{
-        node_commands, spawn, stop_all, stop_flag, supervise, world_file_arg, Episode, Pacing,
+        node_commands, spawn, stop_all, stop_flag, supervise, world_file_arg, CheckpointDir, Episode, Pacing,
     };
     use perpetua_engine::{run_episode, EpisodeSpec};
     use perpetua_ros::bench::{round_trip, setpoint_to_state, Latencies};
@@ -315,13 +315,20 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
 
     // Pacing: the graph's decisions against the in-process engine's.
     println!("\nq_htn from start set 0; wall time from the first state to the physics' exit:\n");
-    println!("| pacing | sim s | wall s | sim s / wall s | decisions (DDS) | decisions (in-process) | ratio | pops (DDS / in-process) |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!(
+        "| pacing | sim s | wall s | sim s / wall s | decisions (DDS) | decisions (in-process) | ratio | pops (DDS / in-process) | decision delay, ticks: p50 / max |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    // The last two rows keep checkpoints as `perpetua launch` does
+    // (`CheckpointDir`: in memory-backed storage), written before the
+    // nodes' outputs go out.
     let rows = [1.0, 5.0, 10.0, 20.0, 50.0, 100.0]
-        .map(|x| (Pacing::RealTime(x), 20.0))
+        .map(|x| (Pacing::RealTime(x), 20.0, false))
         .into_iter()
-        .chain([(Pacing::RealTime(0.0), 200.0), (Pacing::Lockstep, 200.0)]);
-    for (pacing, sim_s) in rows {
+        .chain([(Pacing::RealTime(0.0), 200.0, false), (Pacing::Lockstep, 200.0, false)])
+        .chain([50.0, 100.0].map(|x| (Pacing::RealTime(x), 20.0, true)));
+    for (pacing, sim_s, checkpointed) in rows {
+        let checkpoints = checkpointed.then(|| CheckpointDir::new("bench")).transpose()?;
         let mut c = config.clone();
         c.duration_s = sim_s;
         let spec = EpisodeSpec { algorithm: Algorithm::QHtn, starts: c.start_sets()[0].clone() };
@@ -336,7 +343,7 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
             starts: &spec.starts,
             pacing,
             service_mapping: "enhanced".into(),
-            checkpoints: None,
+            checkpoints: checkpoints.as_ref().map(CheckpointDir::path),
         };
         let mut nodes = spawn(&node_commands(&episode), Some(domain), true)?;
         let outcome = supervise(&mut nodes, &stop, false, || {
@@ -351,17 +358,27 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         let wall = watcher.first_state().map_or(f64::NAN, |t| ended.duration_since(t).as_secs_f64());
         let r = watcher.result(&c, spec.clone());
         let decisions: u64 = r.last().uavs.iter().map(|u| u.decisions).sum();
+        // How long each decision's move waited to start, in ticks: 0 in
+        // process; with a real-time factor the clock runs on meanwhile.
+        let mut delays = watcher.decision_delays();
+        delays.sort_by(f64::total_cmp);
+        let ticks = |q: f64| {
+            let i = ((delays.len() as f64 - 1.0) * q).round() as usize;
+            delays.get(i).map_or("-".to_owned(), |d| format!("{:.0}", d / c.physics.dt))
+        };
         let label = match pacing {
             Pacing::RealTime(0.0) => "as fast as possible".to_owned(),
             Pacing::RealTime(x) => format!("real-time factor {x}"),
             Pacing::Lockstep => "lockstep".to_owned(),
-        };
+        } + if checkpointed { ", checkpoints as launch keeps them" } else { "" };
         println!(
-            "| {label} | {sim_s} | {wall:.2} | {:.1} | {decisions} | {inproc_decisions} | {:.2} | {} / {} |",
+            "| {label} | {sim_s} | {wall:.2} | {:.1} | {decisions} | {inproc_decisions} | {:.2} | {} / {} | {} / {} |",
             sim_s / wall,
             decisions as f64 / inproc_decisions as f64,
             r.pops_sum(),
-            inproc.pops_sum()
+            inproc.pops_sum(),
+            ticks(0.5),
+            ticks(1.0)
         );
     }
 

@@ -101,16 +101,37 @@ impl NodeCommand {
 pub(crate) struct CheckpointDir(PathBuf);
 
 impl CheckpointDir {
-    /// A new, empty directory under the system's temporary directory.
+    /// A new, empty directory in memory-backed storage if the machine has
+    /// it (`$XDG_RUNTIME_DIR`, else `/dev/shm`), else under the system's
+    /// temporary directory.
+    ///
+    /// A checkpoint only has to outlive a node process, not the machine,
+    /// and the nodes write one before their outputs go out (the action
+    /// server twice per decision, the controller once): replacing a 21 KB
+    /// file by a rename took 285 us on this machine's ext4, which
+    /// allocates the new file's blocks at once when it replaces one, and
+    /// 50 us on tmpfs. At real-time factor 50 that was a decision's delay
+    /// of 5 ticks against 1 (BENCHMARKS.md, "Checkpoints on tmpfs").
     pub(crate) fn new(label: &str) -> anyhow::Result<Self> {
         use std::sync::atomic::AtomicUsize;
         static NEXT: AtomicUsize = AtomicUsize::new(0);
         let n = NEXT.fetch_add(1, Ordering::SeqCst);
-        let dir = std::env::temp_dir().join(format!("perpetua-{label}-{}-{n}", std::process::id()));
-        // Left by an earlier process of the same id: not this run's.
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        Ok(Self(dir))
+        let name = format!("perpetua-{label}-{}-{n}", std::process::id());
+        let in_memory =
+            [std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from), Some(PathBuf::from("/dev/shm"))];
+        let mut last_error = None;
+        for root in in_memory.into_iter().flatten().filter(|r| r.is_dir()).chain([std::env::temp_dir()]) {
+            let dir = root.join(&name);
+            // Left by an earlier process of the same id: not this run's.
+            let _ = std::fs::remove_dir_all(&dir);
+            match std::fs::create_dir_all(&dir) {
+                Ok(()) => return Ok(Self(dir)),
+                Err(e) => {
+                    last_error = Some(anyhow::Error::new(e).context(format!("creating {}", dir.display())))
+                }
+            }
+        }
+        Err(last_error.expect("the temporary directory was tried"))
     }
 
     /// The directory.
@@ -443,4 +464,27 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         false => eprintln!("perpetua launch: stopped by Ctrl-C"),
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CheckpointDir;
+
+    #[test]
+    fn checkpoints_live_in_memory_backed_storage_and_go_with_their_run() {
+        let dir = CheckpointDir::new("unit").unwrap();
+        let path = dir.path().to_owned();
+        assert!(std::fs::read_dir(&path).unwrap().next().is_none(), "{} is not empty", path.display());
+        let shm = std::path::Path::new("/dev/shm");
+        if std::env::var_os("XDG_RUNTIME_DIR").is_none() && shm.is_dir() {
+            // Where /dev/shm takes a directory, the checkpoints go there.
+            let probe = shm.join(format!("perpetua-probe-{}", std::process::id()));
+            if std::fs::create_dir(&probe).is_ok() {
+                std::fs::remove_dir(&probe).unwrap();
+                assert!(path.starts_with(shm), "{}", path.display());
+            }
+        }
+        drop(dir);
+        assert!(!path.exists(), "{} is left", path.display());
+    }
 }

@@ -9,6 +9,7 @@ use std::net::Ipv4Addr;
 use anyhow::Context as _;
 use perpetua_agent::ActionSource;
 use perpetua_engine::{Config, DecisionRecord, EpisodeMetrics, EpisodeResult, EpisodeSpec};
+use perpetua_msgs::geometry_msgs::msg::PointStamped;
 use perpetua_msgs::perpetua_msgs::msg::{LearningTelemetry, RewardCollected, UavState as UavStateMsg};
 use perpetua_msgs::ros2::message_type_name;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
@@ -29,10 +30,13 @@ pub struct EpisodeWatcher {
     telemetry: Vec<Subscription<LearningTelemetry>>,
     rewards: Vec<Subscription<RewardCollected>>,
     states: Vec<Subscription<UavStateMsg>>,
+    setpoints: Vec<Subscription<PointStamped>>,
     seen_telemetry: Vec<Vec<LearningTelemetry>>,
     seen_rewards: Vec<Vec<RewardCollected>>,
     /// (stamp, collisions) of each UAV's states.
     seen_collisions: Vec<Vec<(f64, u32)>>,
+    /// The stamps of each UAV's setpoints: when its moves started.
+    seen_setpoints: Vec<Vec<f64>>,
     first_state: Option<std::time::Instant>,
 }
 
@@ -50,7 +54,8 @@ impl EpisodeWatcher {
         )?;
         let qos = keep_all();
         let name = |n: &str| Name::parse(&format!("/{n}")).expect("a valid name");
-        let (mut telemetry, mut rewards, mut states) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut telemetry, mut rewards, mut states, mut setpoints) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for uav in 0..uavs {
             let t = node.create_topic(
                 &name(&uav_topic(uav, "telemetry")),
@@ -63,15 +68,23 @@ impl EpisodeWatcher {
             rewards.push(node.create_subscription(&t, Some(qos.clone()))?);
             let t = node.create_topic(&name(&state_topic(uav)), message_type_name::<UavStateMsg>(), &qos)?;
             states.push(node.create_subscription(&t, Some(qos.clone()))?);
+            let t = node.create_topic(
+                &name(&uav_topic(uav, "setpoint")),
+                message_type_name::<PointStamped>(),
+                &qos,
+            )?;
+            setpoints.push(node.create_subscription(&t, Some(qos.clone()))?);
         }
         Ok(Self {
             _node: node,
             telemetry,
             rewards,
             states,
+            setpoints,
             seen_telemetry: vec![Vec::new(); uavs],
             seen_rewards: vec![Vec::new(); uavs],
             seen_collisions: vec![Vec::new(); uavs],
+            seen_setpoints: vec![Vec::new(); uavs],
             first_state: None,
         })
     }
@@ -98,6 +111,10 @@ impl EpisodeWatcher {
             while let Ok(Some((m, _))) = self.states[u].take() {
                 self.first_state.get_or_insert_with(std::time::Instant::now);
                 self.seen_collisions[u].push((seconds(&m.header.stamp), m.collisions));
+                any = true;
+            }
+            while let Ok(Some((m, _))) = self.setpoints[u].take() {
+                self.seen_setpoints[u].push(seconds(&m.header.stamp));
                 any = true;
             }
         }
@@ -127,6 +144,24 @@ impl EpisodeWatcher {
     /// Decisions seen so far, per UAV.
     pub fn decisions(&self) -> Vec<usize> {
         self.seen_telemetry.iter().map(Vec::len).collect()
+    }
+
+    /// Each decision's delay, simulated s: from the time it was made for
+    /// (its telemetry's stamp: the end of the move before it, or the
+    /// start) to the start of the move it chose (its setpoint's stamp, the
+    /// action server's time when it accepted the goal). The in-process
+    /// engine and lockstep start every move at the tick its decision was
+    /// made for: 0. With a real-time factor the clock runs on meanwhile,
+    /// through the result, the goal and the setpoint. A decision whose
+    /// move has not been seen starting is left out.
+    pub fn decision_delays(&self) -> Vec<f64> {
+        let made_for =
+            |d: &Vec<LearningTelemetry>| d.iter().map(|m| seconds(&m.header.stamp)).collect::<Vec<_>>();
+        self.seen_telemetry
+            .iter()
+            .zip(&self.seen_setpoints)
+            .flat_map(|(decisions, starts)| delays(&made_for(decisions), starts))
+            .collect()
     }
 
     /// The episode's metrics, rebuilt with the in-process engine's own
@@ -182,10 +217,44 @@ impl EpisodeWatcher {
     }
 }
 
+/// One UAV's decisions' delays: each decision, made for time `made_for`,
+/// against the first move start in `starts` at or after it (both in
+/// order); a decision with none is left out. Stamps are whole ticks, so a
+/// start at the same tick is no later.
+fn delays(made_for: &[f64], starts: &[f64]) -> Vec<f64> {
+    let mut next = starts.iter().peekable();
+    made_for
+        .iter()
+        .filter_map(|&t| {
+            while next.next_if(|&&s| s < t - 1e-6).is_some() {}
+            next.peek().map(|&&s| s - t)
+        })
+        .collect()
+}
+
 /// An event of the topics, for the metrics.
 #[derive(Debug, Clone, Copy)]
 enum Event {
     Decision(DecisionRecord),
     Pop,
     Collisions(u32),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::delays;
+
+    #[test]
+    fn a_decision_is_paired_with_the_first_move_start_at_or_after_it() {
+        // Lockstep: every move starts at its decision's tick.
+        assert_eq!(delays(&[0.0, 2.0, 4.5], &[0.0, 2.0, 4.5]), [0.0, 0.0, 0.0]);
+        // A real-time factor: the starts come a few ticks late; a start
+        // stamped a hair before its tick still counts as that tick; the
+        // last decision's move was not seen starting.
+        let d = delays(&[0.0, 2.0, 4.5, 7.0], &[0.04, 2.0 - 1e-9, 4.56]);
+        assert_eq!(d.len(), 3);
+        assert!((d[0] - 0.04).abs() < 1e-12 && d[1].abs() < 1e-6 && (d[2] - 0.06).abs() < 1e-12, "{d:?}");
+        // Starts before the first decision (a restarted watcher) are passed over.
+        assert_eq!(delays(&[3.0], &[1.0, 3.0]), [0.0]);
+    }
 }
