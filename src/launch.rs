@@ -108,10 +108,11 @@ impl CheckpointDir {
     /// A checkpoint only has to outlive a node process, not the machine,
     /// and the nodes write one before their outputs go out (the action
     /// server twice per decision, the controller once): replacing a 21 KB
-    /// file by a rename took 285 us on this machine's ext4, which
+    /// file by a rename took 260-290 us on this machine's ext4, which
     /// allocates the new file's blocks at once when it replaces one, and
     /// 50 us on tmpfs. At real-time factor 50 that was a decision's delay
-    /// of 5 ticks against 1 (BENCHMARKS.md, "Checkpoints on tmpfs").
+    /// of 5-7 ticks against 1 (BENCHMARKS.md, "A decision's delay, and
+    /// checkpoints on tmpfs").
     pub(crate) fn new(label: &str) -> anyhow::Result<Self> {
         use std::sync::atomic::AtomicUsize;
         static NEXT: AtomicUsize = AtomicUsize::new(0);
@@ -121,6 +122,7 @@ impl CheckpointDir {
             [std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from), Some(PathBuf::from("/dev/shm"))];
         let mut last_error = None;
         for root in in_memory.into_iter().flatten().filter(|r| r.is_dir()).chain([std::env::temp_dir()]) {
+            remove_stale_checkpoint_dirs(&root);
             let dir = root.join(&name);
             // Left by an earlier process of the same id: not this run's.
             let _ = std::fs::remove_dir_all(&dir);
@@ -137,6 +139,31 @@ impl CheckpointDir {
     /// The directory.
     pub(crate) fn path(&self) -> &Path {
         &self.0
+    }
+}
+
+/// Removes the checkpoint directories in `root` whose process is gone: a
+/// launch that was killed (SIGKILL) could not remove its own, and memory
+/// is where they are now. Only on a machine with `/proc`, and only names
+/// of [`CheckpointDir`]'s form (`perpetua-LABEL-PID-N`); what cannot be
+/// removed (another user's) is left.
+fn remove_stale_checkpoint_dirs(root: &Path) {
+    let proc = Path::new("/proc");
+    if !proc.join("self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(root) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(rest) = name.to_str().and_then(|n| n.strip_prefix("perpetua-")) else { continue };
+        let mut parts = rest.rsplitn(3, '-');
+        let (Some(n), Some(pid), Some(label)) = (parts.next(), parts.next(), parts.next()) else { continue };
+        let ours = ["launch", "dds", "bench"].contains(&label)
+            && n.parse::<usize>().is_ok()
+            && pid.parse::<u32>().is_ok_and(|p| p != std::process::id());
+        if ours && !proc.join(pid).exists() {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
     }
 }
 
@@ -486,5 +513,23 @@ mod tests {
         }
         drop(dir);
         assert!(!path.exists(), "{} is left", path.display());
+    }
+
+    #[test]
+    fn a_killed_runs_checkpoints_are_removed_by_the_next_run() {
+        let root = std::env::temp_dir().join(format!("perpetua-stale-test-{}", std::process::id()));
+        std::fs::create_dir_all(&root).unwrap();
+        // A pid that is not running: above the kernel's largest (2^22).
+        let gone = root.join("perpetua-launch-4194999-0");
+        let alive = root.join(format!("perpetua-launch-{}-7", std::process::id()));
+        let other = root.join("perpetua-params-4194999-0");
+        for d in [&gone, &alive, &other] {
+            std::fs::create_dir_all(d).unwrap();
+            std::fs::write(d.join("physics.json"), "{}").unwrap();
+        }
+        super::remove_stale_checkpoint_dirs(&root);
+        assert!(!gone.exists(), "a dead launch's checkpoints are removed");
+        assert!(alive.exists() && other.exists(), "a live process's, and other names, are left");
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }
