@@ -74,8 +74,13 @@ fn a_node_leaves_the_graph_at_once_on_sigterm_and_on_sigint_even_if_it_started_i
 
 #[test]
 fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
+    use ros2_client::dds::rustdds::{DomainParticipantStatusEvent as Event, StatusEvented as _};
     let d = domain(4);
-    let observer = test_node(d, "observer");
+    // Its participant tells how the nodes' participants leave, for the
+    // message if their publishers stay (seen twice in 20 loop runs,
+    // 2026-12-18).
+    let (observer, participant) = common::test_node_and_participant(d, "observer");
+    let status = participant.status_listener();
     let mut launcher = start(d, &["launch", "--duration", "600", "--no-record"]);
     until("the four nodes' publishers", 60, || {
         let up = ["/uav_0/pose", "/uav_0", "/uav_0/telemetry", "/uav_1/telemetry"]
@@ -93,10 +98,35 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     launcher.0.wait().unwrap();
     until("the launcher's nodes to end", 15, || children.iter().all(|&c| ended(c)).then_some(()));
-    until("their publishers to leave the graph", 5, || {
-        (observer.publisher_count("/uav_0/pose") == 0 && observer.publisher_count("/uav_1/telemetry") == 0)
-            .then_some(())
-    });
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let gone =
+        || observer.publisher_count("/uav_0/pose") == 0 && observer.publisher_count("/uav_1/telemetry") == 0;
+    while !gone() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if !gone() {
+        let mut lost = Vec::new();
+        while let Some(e) = status.try_recv_status() {
+            if let Event::ParticipantLost { id, reason } = e {
+                lost.push(format!("{id:?}: {reason:?}"));
+            }
+        }
+        let left: Vec<String> = participant
+            .discovered_writers()
+            .iter()
+            .filter(|w| {
+                ["rt/uav_0/pose", "rt/uav_1/telemetry"]
+                    .contains(&w.publication_topic_data.topic_name.as_str())
+            })
+            .map(|w| {
+                format!(
+                    "{} from {:?}",
+                    w.publication_topic_data.topic_name, w.writer_proxy.remote_writer_guid.prefix
+                )
+            })
+            .collect();
+        panic!("their publishers did not leave the graph in 5 s: still {left:?}; participants lost meanwhile: {lost:?}");
+    }
 }
 
 #[test]

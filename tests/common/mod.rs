@@ -81,12 +81,21 @@ pub fn node_process(domain: u16, name: &str, ros_args: &[&str]) -> Process {
 
 /// A test participant on `domain`, loopback only.
 pub fn test_node(domain: u16, name: &str) -> Node {
+    test_node_and_participant(domain, name).0
+}
+
+/// A test node, and its DDS participant (its discovery and status events).
+#[allow(dead_code)]
+pub fn test_node_and_participant(
+    domain: u16,
+    name: &str,
+) -> (Node, ros2_client::dds::rustdds::DomainParticipant) {
     let dp = DomainParticipantBuilder::new(domain).with_only_networks([Ipv4Addr::LOCALHOST]).build().unwrap();
-    let context = Context::from_domain_participant(dp).unwrap();
+    let context = Context::from_domain_participant(dp.clone()).unwrap();
     let mut node = context.new_node(NodeName::new("/", name).unwrap(), NodeOptions::new()).unwrap();
     let spinner = node.spinner().unwrap();
     std::thread::spawn(move || smol::block_on(spinner.spin()));
-    node
+    (node, dp)
 }
 
 /// A reader that keeps everything: reliable, transient-local, deep.
