@@ -88,6 +88,23 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
             .all(|t| observer.publisher_count(t) >= 1);
         up.then_some(())
     });
+    // The writers of the launch's nodes: any other is a participant of some
+    // other process on this domain.
+    let writers = |topics: &[&str]| -> Vec<String> {
+        participant
+            .discovered_writers()
+            .iter()
+            .filter(|w| topics.contains(&w.publication_topic_data.topic_name.as_str()))
+            .map(|w| {
+                format!(
+                    "{} from {:?}",
+                    w.publication_topic_data.topic_name, w.writer_proxy.remote_writer_guid.prefix
+                )
+            })
+            .collect()
+    };
+    let watched = ["rt/uav_0/pose", "rt/uav_1/telemetry"];
+    let launched = writers(&watched);
     let pid = launcher.0.id();
     let children: Vec<u32> = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
         .unwrap()
@@ -111,21 +128,11 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
                 lost.push(format!("{id:?}: {reason:?}"));
             }
         }
-        let left: Vec<String> = participant
-            .discovered_writers()
-            .iter()
-            .filter(|w| {
-                ["rt/uav_0/pose", "rt/uav_1/telemetry"]
-                    .contains(&w.publication_topic_data.topic_name.as_str())
-            })
-            .map(|w| {
-                format!(
-                    "{} from {:?}",
-                    w.publication_topic_data.topic_name, w.writer_proxy.remote_writer_guid.prefix
-                )
-            })
-            .collect();
-        panic!("their publishers did not leave the graph in 5 s: still {left:?}; participants lost meanwhile: {lost:?}");
+        panic!(
+            "their publishers did not leave the graph in 5 s: still {:?}; the launch's were {launched:?}; \
+             participants lost meanwhile: {lost:?}",
+            writers(&watched)
+        );
     }
 }
 
