@@ -90,11 +90,12 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
     });
     // The writers of the launch's nodes: any other is a participant of some
     // other process on this domain.
-    let writers = |topics: &[&str]| -> Vec<String> {
+    let watched = ["rt/uav_0/pose", "rt/uav_1/telemetry"];
+    let writers = || -> Vec<String> {
         participant
             .discovered_writers()
             .iter()
-            .filter(|w| topics.contains(&w.publication_topic_data.topic_name.as_str()))
+            .filter(|w| watched.contains(&w.publication_topic_data.topic_name.as_str()))
             .map(|w| {
                 format!(
                     "{} from {:?}",
@@ -103,8 +104,7 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
             })
             .collect()
     };
-    let watched = ["rt/uav_0/pose", "rt/uav_1/telemetry"];
-    let launched = writers(&watched);
+    let launched = writers();
     let pid = launcher.0.id();
     let children: Vec<u32> = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
         .unwrap()
@@ -115,25 +115,24 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     launcher.0.wait().unwrap();
     until("the launcher's nodes to end", 15, || children.iter().all(|&c| ended(c)).then_some(()));
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let gone =
-        || observer.publisher_count("/uav_0/pose") == 0 && observer.publisher_count("/uav_1/telemetry") == 0;
-    while !gone() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    if !gone() {
-        let mut lost = Vec::new();
-        while let Some(e) = status.try_recv_status() {
-            if let Event::ParticipantLost { id, reason } = e {
-                lost.push(format!("{id:?}: {reason:?}"));
+    // `publisher_count` reads the same discovered writers.
+    common::until_explained(
+        "their publishers to leave the graph",
+        5,
+        || writers().is_empty().then_some(()),
+        || {
+            let mut lost = Vec::new();
+            while let Some(e) = status.try_recv_status() {
+                if let Event::ParticipantLost { id, reason } = e {
+                    lost.push(format!("{id:?}: {reason:?}"));
+                }
             }
-        }
-        panic!(
-            "their publishers did not leave the graph in 5 s: still {:?}; the launch's were {launched:?}; \
-             participants lost meanwhile: {lost:?}",
-            writers(&watched)
-        );
-    }
+            format!(
+                ": still {:?}; the launch's were {launched:?}; participants lost meanwhile: {lost:?}",
+                writers()
+            )
+        },
+    );
 }
 
 #[test]

@@ -139,7 +139,17 @@ pub fn name(full: &str) -> Name {
 }
 
 /// Polls `f` until it gives a value or `secs` pass.
-pub fn until<T>(what: &str, secs: u64, mut f: impl FnMut() -> Option<T>) -> T {
+pub fn until<T>(what: &str, secs: u64, f: impl FnMut() -> Option<T>) -> T {
+    until_explained(what, secs, f, String::new)
+}
+
+/// [`until`], whose time-out message ends with what `explain` says then.
+pub fn until_explained<T>(
+    what: &str,
+    secs: u64,
+    mut f: impl FnMut() -> Option<T>,
+    explain: impl FnOnce() -> String,
+) -> T {
     let deadline = Instant::now() + Duration::from_secs(secs);
     loop {
         if let Some(v) = f() {
@@ -147,7 +157,7 @@ pub fn until<T>(what: &str, secs: u64, mut f: impl FnMut() -> Option<T>) -> T {
         }
         if Instant::now() >= deadline {
             eprint!("{}", stacks_of_descendants());
-            panic!("timed out after {secs} s waiting for {what}");
+            panic!("timed out after {secs} s waiting for {what}{}", explain());
         }
         std::thread::sleep(Duration::from_millis(10));
     }

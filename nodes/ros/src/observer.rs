@@ -24,6 +24,17 @@ fn keep_all() -> QosProfile {
         .history(History::KeepLast { depth: 100_000 })
 }
 
+/// A keep-all subscription to topic `/{name}`.
+fn subscription<M: perpetua_msgs::RosMessage + 'static>(
+    node: &mut ros2_client::Node,
+    name: &str,
+) -> anyhow::Result<Subscription<M>> {
+    let qos = keep_all();
+    let name = Name::parse(&format!("/{name}")).expect("a valid name");
+    let topic = node.create_topic(&name, message_type_name::<M>(), &qos)?;
+    Ok(node.create_subscription(&topic, Some(qos))?)
+}
+
 /// A participant collecting one episode's topics.
 pub struct EpisodeWatcher {
     _node: ros2_client::Node,
@@ -52,28 +63,13 @@ impl EpisodeWatcher {
             NodeName::new("/", "perpetua_experiment").expect("a valid name"),
             NodeOptions::new().enable_rosout(false).start_parameter_services(false),
         )?;
-        let qos = keep_all();
-        let name = |n: &str| Name::parse(&format!("/{n}")).expect("a valid name");
         let (mut telemetry, mut rewards, mut states, mut setpoints) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for uav in 0..uavs {
-            let t = node.create_topic(
-                &name(&uav_topic(uav, "telemetry")),
-                message_type_name::<LearningTelemetry>(),
-                &qos,
-            )?;
-            telemetry.push(node.create_subscription(&t, Some(qos.clone()))?);
-            let t =
-                node.create_topic(&name(&reward_topic(uav)), message_type_name::<RewardCollected>(), &qos)?;
-            rewards.push(node.create_subscription(&t, Some(qos.clone()))?);
-            let t = node.create_topic(&name(&state_topic(uav)), message_type_name::<UavStateMsg>(), &qos)?;
-            states.push(node.create_subscription(&t, Some(qos.clone()))?);
-            let t = node.create_topic(
-                &name(&uav_topic(uav, "setpoint")),
-                message_type_name::<PointStamped>(),
-                &qos,
-            )?;
-            setpoints.push(node.create_subscription(&t, Some(qos.clone()))?);
+            telemetry.push(subscription(&mut node, &uav_topic(uav, "telemetry"))?);
+            rewards.push(subscription(&mut node, &reward_topic(uav))?);
+            states.push(subscription(&mut node, &state_topic(uav))?);
+            setpoints.push(subscription(&mut node, &uav_topic(uav, "setpoint"))?);
         }
         Ok(Self {
             _node: node,
