@@ -77,8 +77,7 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
     use ros2_client::dds::rustdds::{DomainParticipantStatusEvent as Event, StatusEvented as _};
     let d = domain(4);
     // Its participant tells how the nodes' participants leave, for the
-    // message if their publishers stay (seen twice in 20 loop runs,
-    // 2026-12-18).
+    // message if their publishers stay.
     let (observer, participant) = common::test_node_and_participant(d, "observer");
     let status = participant.status_listener();
     let mut launcher = start(d, &["launch", "--duration", "600", "--no-record"]);
@@ -88,9 +87,9 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
             .all(|t| observer.publisher_count(t) >= 1);
         up.then_some(())
     });
-    // The writers of the launch's nodes: any other is a participant of some
-    // other process on this domain.
-    let watched = ["rt/uav_0/pose", "rt/uav_1/telemetry"];
+    // The writers of the launch's nodes, one topic of each node: any other
+    // is a participant of some other process on this domain.
+    let watched = ["rt/uav_0/pose", "rt/uav_0", "rt/uav_0/telemetry", "rt/uav_1/telemetry"];
     let writers = || -> Vec<String> {
         participant
             .discovered_writers()
@@ -112,24 +111,40 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
         .map(|p| p.parse().unwrap())
         .collect();
     assert_eq!(children.len(), 4, "the launcher's children: {children:?}");
+    // Taken as they come: the status channel is bounded, and the
+    // discovery of four nodes' endpoints fills it.
+    let lost = std::cell::RefCell::new(Vec::new());
+    let take_lost = || {
+        while let Some(e) = status.try_recv_status() {
+            if let Event::ParticipantLost { id, reason } = e {
+                lost.borrow_mut().push(format!("{id:?}: {reason:?}"));
+            }
+        }
+    };
+    take_lost();
+    lost.borrow_mut().clear();
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     launcher.0.wait().unwrap();
-    until("the launcher's nodes to end", 15, || children.iter().all(|&c| ended(c)).then_some(()));
-    // `publisher_count` reads the same discovered writers.
+    until("the launcher's nodes to end", 15, || {
+        take_lost();
+        children.iter().all(|&c| ended(c)).then_some(())
+    });
+    // `publisher_count` reads the same discovered writers. A node that
+    // left without its disposes (patches/rustdds, the event loop's stop)
+    // stays listed until its lease (7.5 s) runs out.
     common::until_explained(
         "their publishers to leave the graph",
         5,
-        || writers().is_empty().then_some(()),
         || {
-            let mut lost = Vec::new();
-            while let Some(e) = status.try_recv_status() {
-                if let Event::ParticipantLost { id, reason } = e {
-                    lost.push(format!("{id:?}: {reason:?}"));
-                }
-            }
+            take_lost();
+            writers().is_empty().then_some(())
+        },
+        || {
+            take_lost();
             format!(
-                ": still {:?}; the launch's were {launched:?}; participants lost meanwhile: {lost:?}",
-                writers()
+                ": still {:?}; the launch's were {launched:?}; participants lost meanwhile: {:?}",
+                writers(),
+                lost.borrow()
             )
         },
     );

@@ -1,9 +1,11 @@
-//! RustDDS's discovery thread holds its participant for a moment whenever
-//! it announces it (SPDP). A participant whose last handle the application
-//! drops then ends on the discovery thread, whose shutdown joined that very
-//! thread: std panicked ("failed to join thread: Resource deadlock
-//! avoided"), seen once in the ten-run loop as a node left the graph. The
-//! fix is in patches/rustdds (`DomainParticipantDisc::drop`).
+//! RustDDS's discovery thread held its participant for a moment whenever
+//! it announced it (SPDP). A participant whose last handle the application
+//! dropped then ended on the discovery thread, whose shutdown joined that
+//! very thread: std panicked ("failed to join thread: Resource deadlock
+//! avoided"), seen once in the ten-run loop as a node left the graph; and
+//! it stopped without its disposes. Both fixes are in patches/rustdds
+//! (`DomainParticipantDisc::drop`; `Discovery::spdp_publish`, which now
+//! holds no handle).
 
 mod common;
 
@@ -31,8 +33,9 @@ fn a_participant_dropped_while_it_announces_itself_shuts_down_without_a_panic() 
     let before = threads();
     let domain = common::domain(0);
     // The first announcement comes 100 ms after the start; then, every
-    // 200 us, the discovery thread holds its participant a good part of
-    // the time: without the fix some of these drops end on it.
+    // 200 us, the discovery thread announced (and held) its participant a
+    // good part of the time: without the fixes some of these drops ended
+    // on it.
     for _ in 0..10 {
         let participants: Vec<_> = (0..10)
             .map(|_| {

@@ -953,6 +953,12 @@ impl DomainParticipantWeak {
       })
   }
 
+  /// perpetua patch: whether the participant still exists, without
+  /// taking a strong handle to it (see `Discovery::spdp_publish`).
+  pub(crate) fn is_alive(&self) -> bool {
+    self.dpi.strong_count() > 0
+  }
+
   pub fn upgrade(self) -> Option<DomainParticipant> {
     self.dpi.upgrade().map(|d| DomainParticipant { dpi: d })
   }

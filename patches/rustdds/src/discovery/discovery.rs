@@ -43,7 +43,6 @@ use crate::{
     time::Timestamp,
   },
   with_key::{DataReader, DataWriter, Sample},
-  DomainParticipant,
 };
 // This module implements the control logic of the Discovery process.
 //
@@ -213,6 +212,10 @@ pub(crate) struct Discovery {
   pub(crate) spdp_publish_period: StdDuration,
   poll: Poll,
   domain_participant: DomainParticipantWeak,
+  /// perpetua patch: this participant's SPDP data, built once at start
+  /// (its GUID and locators do not change), so that the periodic
+  /// announcement needs no strong handle to the participant.
+  local_participant_data: Option<SpdpDiscoveredParticipantData>,
   discovery_db: Arc<RwLock<DiscoveryDB>>,
 
   // Discovery started sender confirms to application thread that we are running
@@ -660,6 +663,7 @@ impl Discovery {
       spdp_publish_period: Self::SPDP_PUBLISH_PERIOD,
       poll,
       domain_participant,
+      local_participant_data: None,
       discovery_db,
       discovery_started_sender,
       discovery_updated_sender,
@@ -857,8 +861,15 @@ impl Discovery {
             for timer_event in expired {
               match timer_event {
                 DiscoveryTimerEvent::SendParticipantInfo { reschedule } => {
-                  if let Some(dp) = self.domain_participant.clone().upgrade() {
-                    self.spdp_publish(&dp);
+                  // perpetua patch: announced without upgrading to the
+                  // participant. A strong handle held here while the
+                  // application dropped its last one made the participant
+                  // end on this thread: the application went on without
+                  // waiting for its end, and a process exiting then lost
+                  // the participant's dispose (its peers saw its endpoints
+                  // until the lease ran out).
+                  if self.domain_participant.is_alive() {
+                    self.spdp_publish();
                   } else {
                     error!("DomainParticipant doesn't exist anymore, exiting Discovery.");
                     return;
@@ -956,7 +967,7 @@ impl Discovery {
   // built-in and user-defined.
   // If we did not do this, the Readers and Writers in this participant could not
   // find each other.
-  fn initialize_participant(&self) {
+  fn initialize_participant(&mut self) {
     let dp = if let Some(dp) = self.domain_participant.clone().upgrade() {
       dp
     } else {
@@ -973,6 +984,7 @@ impl Discovery {
     // Initialize our own participant data into the Discovery DB, so we can talk to
     // ourself.
     discovery_db_write(&self.discovery_db).update_participant(&participant_data);
+    self.local_participant_data = Some(participant_data.clone());
 
     // This will read the participant from Discovery DB and construct
     // ReaderProxy and WriterProxy objects for built-in Readers and Writers
@@ -1467,14 +1479,16 @@ impl Discovery {
     }
   }
 
-  fn spdp_publish(&self, local_dp: &DomainParticipant) {
+  fn spdp_publish(&self) {
+    // perpetua patch: from the data built at start (`local_participant_data`).
+    let Some(mut data) = self.local_participant_data.clone() else {
+      error!("Discovery: no participant data to announce");
+      return;
+    };
+    data.updated_time = chrono::Utc::now();
     // setting 5 times the duration so lease doesn't break if update fails once or
     // twice
-    let data = SpdpDiscoveredParticipantData::from_local_participant(
-      local_dp,
-      &self.security_opt,
-      5.0 * Duration::from(self.spdp_publish_period),
-    );
+    data.lease_duration = Some(5.0 * Duration::from(self.spdp_publish_period));
 
     #[cfg(feature = "security")]
     if let Some(security) = self.security_opt.as_ref() {
@@ -2184,6 +2198,7 @@ mod tests {
   use speedy::{Endianness, Writable};
 
   use super::*;
+  use crate::DomainParticipant;
   use crate::{
     dds::{adapters::no_key::DeserializerAdapter, ddsdata::DDSData},
     discovery::sedp_messages::TopicBuiltinTopicData,
