@@ -130,8 +130,9 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
         children.iter().all(|&c| ended(c)).then_some(())
     });
     // `publisher_count` reads the same discovered writers. A node that
-    // left without its disposes (patches/rustdds, the event loop's stop)
-    // stays listed until its lease (7.5 s) runs out.
+    // left without its disposes stays listed until its lease (7.5 s) runs
+    // out (it did when RustDDS's discovery thread held the participant as
+    // the node let go of it: patches/rustdds, the SPDP announcement).
     common::until_explained(
         "their publishers to leave the graph",
         5,
