@@ -122,12 +122,17 @@ impl CheckpointDir {
             [std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from), Some(PathBuf::from("/dev/shm"))];
         let mut last_error = None;
         for root in in_memory.into_iter().flatten().filter(|r| r.is_dir()).chain([std::env::temp_dir()]) {
-            remove_stale_checkpoint_dirs(&root);
             let dir = root.join(&name);
             // Left by an earlier process of the same id: not this run's.
             let _ = std::fs::remove_dir_all(&dir);
             match std::fs::create_dir_all(&dir) {
-                Ok(()) => return Ok(Self(dir)),
+                Ok(()) => {
+                    // Once per process, in the storage it uses: `--engine
+                    // dds` makes a directory per episode.
+                    static SWEPT: std::sync::Once = std::sync::Once::new();
+                    SWEPT.call_once(|| remove_stale_checkpoint_dirs(&root));
+                    return Ok(Self(dir));
+                }
                 Err(e) => {
                     last_error = Some(anyhow::Error::new(e).context(format!("creating {}", dir.display())))
                 }

@@ -81,20 +81,21 @@ fn the_nodes_of_a_launch_die_with_it_when_it_is_killed() {
     let (observer, participant) = common::test_node_and_participant(d, "observer");
     let status = participant.status_listener();
     let mut launcher = start(d, &["launch", "--duration", "600", "--no-record"]);
+    // A topic of each node: the physics, the action server, the controllers.
+    let watched = ["/uav_0/pose", "/uav_0", "/uav_0/telemetry", "/uav_1/telemetry"];
     until("the four nodes' publishers", 60, || {
-        let up = ["/uav_0/pose", "/uav_0", "/uav_0/telemetry", "/uav_1/telemetry"]
-            .iter()
-            .all(|t| observer.publisher_count(t) >= 1);
-        up.then_some(())
+        watched.iter().all(|t| observer.publisher_count(t) >= 1).then_some(())
     });
-    // The writers of the launch's nodes, one topic of each node: any other
-    // is a participant of some other process on this domain.
-    let watched = ["rt/uav_0/pose", "rt/uav_0", "rt/uav_0/telemetry", "rt/uav_1/telemetry"];
+    // Their writers, as DDS names them (`rt` and the ROS name): any other
+    // than the launch's is a participant of some other process on this
+    // domain.
     let writers = || -> Vec<String> {
         participant
             .discovered_writers()
             .iter()
-            .filter(|w| watched.contains(&w.publication_topic_data.topic_name.as_str()))
+            .filter(|w| {
+                w.publication_topic_data.topic_name.strip_prefix("rt").is_some_and(|t| watched.contains(&t))
+            })
             .map(|w| {
                 format!(
                     "{} from {:?}",

@@ -85,7 +85,6 @@ pub fn test_node(domain: u16, name: &str) -> Node {
 }
 
 /// A test node, and its DDS participant (its discovery and status events).
-#[allow(dead_code)]
 pub fn test_node_and_participant(
     domain: u16,
     name: &str,
