@@ -52,6 +52,12 @@ pub fn numbered<'a>(
 /// (bags) and tests. The contents of an output are read from the protocol
 /// that made it, as the node programs read them.
 pub trait EpisodeObserver {
+    /// Whether it wants what the graph publishes again unchanged (the
+    /// states' period, the bubbles every second, the markers), as a bag of
+    /// the graph has it. The episode runs the same either way.
+    fn wants_republished(&self) -> bool {
+        true
+    }
     /// The physics published a tick: the poses at `positions` and `/clock`.
     fn on_tick(&mut self, _t: f64, _positions: &[Point3<f64>]) {}
     /// The action server's output.
@@ -62,6 +68,9 @@ pub trait EpisodeObserver {
 
 /// An observer that may be absent (its creation failed, or none was asked for).
 impl<O: EpisodeObserver> EpisodeObserver for Option<O> {
+    fn wants_republished(&self) -> bool {
+        self.as_ref().is_some_and(O::wants_republished)
+    }
     fn on_tick(&mut self, t: f64, positions: &[Point3<f64>]) {
         if let Some(o) = self {
             o.on_tick(t, positions);
@@ -81,7 +90,11 @@ impl<O: EpisodeObserver> EpisodeObserver for Option<O> {
 
 /// Observes nothing.
 pub struct NoObserver;
-impl EpisodeObserver for NoObserver {}
+impl EpisodeObserver for NoObserver {
+    fn wants_republished(&self) -> bool {
+        false
+    }
+}
 
 /// The protocols of one episode and the bus between them.
 pub struct Engine {
@@ -257,6 +270,9 @@ impl Engine {
     fn begin_tick(&mut self, observer: &mut (impl EpisodeObserver + ?Sized)) {
         if !self.started {
             self.started = true;
+            // Nothing on the in-memory bus is lost: a state is sent again
+            // only for an observer that records the graph's publications.
+            self.server.set_republish(observer.wants_republished());
             self.physics.start(0.0);
         }
         while let Some(out) = self.physics.poll_output() {

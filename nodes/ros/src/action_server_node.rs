@@ -201,6 +201,8 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
     let options = ServerOptions {
         state_period_s: ros.f64("state_period_s"),
         lockstep: matches!(ros.param("lockstep"), P::Boolean(true)),
+        // Its subscribers join late and can lose a sample.
+        republish: true,
     };
     let mut protocol = ActionServerProtocol::new(&config.world, config.move_params(), n, options);
     let mut checkpoint = match Checkpoint::open::<ActionServerProtocol>(&ros, "action_server")? {

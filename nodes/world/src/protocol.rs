@@ -239,6 +239,17 @@ pub struct ServerOptions {
     /// ended has its next goal (UAV 1's result released only after UAV 0
     /// has its next goal).
     pub lockstep: bool,
+    /// Publish again what did not change: each state after
+    /// `state_period_s` (with its goal's feedback), the bubbles every
+    /// second, the markers every 0.1 s. DDS subscribers need it (they join
+    /// late, they lose samples) and so do viewers; the in-process bus with
+    /// nobody recording loses nothing and shows nothing, and skips it.
+    #[serde(default = "republish_default")]
+    pub republish: bool,
+}
+
+fn republish_default() -> bool {
+    true
 }
 
 /// The default of the action server's `state_period_s`, simulated s.
@@ -246,7 +257,7 @@ pub const STATE_PERIOD_S: f64 = 0.1;
 
 impl Default for ServerOptions {
     fn default() -> Self {
-        Self { state_period_s: STATE_PERIOD_S, lockstep: false }
+        Self { state_period_s: STATE_PERIOD_S, lockstep: false, republish: true }
     }
 }
 
@@ -360,6 +371,11 @@ impl ActionServerProtocol {
             revision: 0,
             outputs: VecDeque::new(),
         }
+    }
+
+    /// Switches [`ServerOptions::republish`].
+    pub fn set_republish(&mut self, on: bool) {
+        self.options.republish = on;
     }
 
     /// Counts the changes a restarted node must find in its checkpoint:
@@ -780,8 +796,9 @@ impl ActionServerProtocol {
         self.cells_changed = false;
         let period = self.options.state_period_s;
         for uav in 0..self.uav_count() {
-            let period_over =
-                self.published[uav].as_ref().is_none_or(|last| t - last.update.t + 1e-9 >= period);
+            let period_over = self.published[uav]
+                .as_ref()
+                .is_none_or(|last| self.options.republish && t - last.update.t + 1e-9 >= period);
             if !period_over && !may_have_changed {
                 continue;
             }
@@ -804,7 +821,7 @@ impl ActionServerProtocol {
                 self.outputs.push_back(ServerOutput::Feedback { uav, goal: g.id });
             }
         }
-        let periodic = t + 1e-9 >= self.next_bubbles;
+        let periodic = self.options.republish && t + 1e-9 >= self.next_bubbles;
         if periodic {
             self.next_bubbles = t + 1.0;
         }
@@ -812,7 +829,7 @@ impl ActionServerProtocol {
             self.bubbles_dirty = false;
             self.outputs.push_back(ServerOutput::Bubbles);
         }
-        if t + 1e-9 >= self.next_markers {
+        if self.options.republish && t + 1e-9 >= self.next_markers {
             self.next_markers = t + 0.1;
             self.outputs.push_back(ServerOutput::Markers);
         }
@@ -907,7 +924,7 @@ mod tests {
 
     #[test]
     fn a_state_is_published_at_the_tick_any_of_its_fields_changes_and_else_once_a_period() {
-        let options = ServerOptions { state_period_s: 100.0, lockstep: false };
+        let options = ServerOptions { state_period_s: 100.0, ..ServerOptions::default() };
         let mut s = ActionServerProtocol::new(&thesis_world(), thesis_moves(), 2, options);
         let states = |out: &[ServerOutput]| -> Vec<usize> {
             out.iter()
