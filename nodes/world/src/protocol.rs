@@ -239,11 +239,11 @@ pub struct ServerOptions {
     /// ended has its next goal (UAV 1's result released only after UAV 0
     /// has its next goal).
     pub lockstep: bool,
-    /// Publish again what did not change: each state after
-    /// `state_period_s` (with its goal's feedback), the bubbles every
-    /// second, the markers every 0.1 s. DDS subscribers need it (they join
-    /// late, they lose samples) and so do viewers; the in-process bus with
-    /// nobody recording loses nothing and shows nothing, and skips it.
+    /// Publish what only late or lossy subscribers and viewers need: each
+    /// state again after `state_period_s` (with its goal's feedback), the
+    /// bubbles every second, the markers (every 0.1 s). Off, the outputs
+    /// are the changes alone: the in-process bus with nobody recording
+    /// loses nothing, has no late joiner and shows nothing.
     #[serde(default = "republish_default")]
     pub republish: bool,
 }
@@ -961,6 +961,24 @@ mod tests {
         assert_eq!(states(&tick(&mut s, 3.4, &at)), [] as [usize; 0]);
         // The period, from each UAV's last state.
         assert_eq!(states(&tick(&mut s, 103.2, &at)), [0, 1]);
+        // UAV 0's move timed out at that tick: its state without a target.
+        assert_eq!(states(&tick(&mut s, 103.22, &at)), [0]);
+        // Without republishing, only changes: no state after the period,
+        // no periodic bubbles, no markers.
+        s.set_republish(false);
+        let out = tick(&mut s, 300.0, &at);
+        assert_eq!(states(&out), [] as [usize; 0]);
+        assert!(!has(&out, |o| matches!(o, ServerOutput::Bubbles | ServerOutput::Markers)), "{out:?}");
+        at[0] = p(-2.0, 0.0, 3.0);
+        assert_eq!(
+            states(&tick(&mut s, 300.02, &at)),
+            [0, 1],
+            "a way-point, and so the direction of the other"
+        );
+        s.handle_delete_model("bubble_1").unwrap();
+        let out = outputs(&mut s);
+        assert_eq!(states(&out), [0, 1]);
+        assert!(has(&out, |o| matches!(o, ServerOutput::Bubbles)), "the bubbles changed");
     }
 
     #[test]
