@@ -1143,6 +1143,7 @@ impl Writer {
     &mut self,
     reader_guid_prefix: GuidPrefix,
     ack_submessage: &AckSubmessage,
+    final_flag: bool,
   ) {
     // sanity check
     if !self.is_reliable() || self.like_stateless {
@@ -1278,7 +1279,14 @@ impl Writer {
           // everything means the reader does not know what we have, typically a
           // preemptive ACKNACK from a reader that matched us after our HEARTBEAT.
           // Answer now instead of at the next heartbeat period.
-          if an.reader_sn_state.iter().next().is_none() && reader_proxy.all_acked_before <= last_seq
+          // perpetua: only when the reader asks for an answer (no final flag, as
+          // in a preemptive ACKNACK; RTPS 2.5, 8.3.7.1). One with the final flag
+          // answers our HEARTBEAT, and the samples after it are on their way
+          // with theirs: at a steady rate, answering it drew an ACKNACK per
+          // HEARTBEAT, a HEARTBEAT per ACKNACK (tests/heartbeat_storm.rs).
+          if an.reader_sn_state.iter().next().is_none()
+            && !final_flag
+            && reader_proxy.all_acked_before <= last_seq
           {
             let hb_message = MessageBuilder::new()
               .ts_msg(self.endianness, Some(Timestamp::now()))
@@ -2902,7 +2910,7 @@ mod tests {
         };
         self
           .writer
-          .handle_ack_nack(self.reader_guid.prefix, &AckSubmessage::AckNack(ack_nack));
+          .handle_ack_nack(self.reader_guid.prefix, &AckSubmessage::AckNack(ack_nack), false);
       }
 
       // Timed events addressed to our reader that expire within `max_wait`.
