@@ -94,6 +94,15 @@ pub struct DecisionRequest {
     pub others: Vec<OtherUav>,
 }
 
+/// A decision's telemetry as published.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Told {
+    t: f64,
+    decision: Decision,
+    state_index: u64,
+    telemetry: Box<Telemetry>,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 enum Phase {
     /// Waiting for this UAV's state (and, in lockstep, its turn) before
@@ -131,6 +140,11 @@ pub struct ControllerProtocol {
     goals_sent: u64,
     /// Moves on each change a restart must not lose.
     revision: u64,
+    /// The running goal's decision as its telemetry told it, told again on
+    /// resume: a node killed just after publishing it may have died before
+    /// the sample left (readers count a decision once, by its number).
+    #[serde(default)]
+    told: Option<Told>,
     /// Restarted from a checkpoint: waiting for every UAV's state again
     /// before going on.
     #[serde(skip)]
@@ -171,6 +185,7 @@ impl ControllerProtocol {
             phase: Phase::Start,
             goals_sent: 0,
             revision: 0,
+            told: None,
             resuming: false,
             outputs: VecDeque::new(),
         }
@@ -199,7 +214,19 @@ impl ControllerProtocol {
         self.resuming = false;
         match self.phase {
             Phase::Sent { mv, goal, .. } => self.outputs.push_back(ControllerOutput::SendGoal { mv, goal }),
-            Phase::Running { goal } => self.outputs.push_back(ControllerOutput::AwaitResult { goal }),
+            Phase::Running { goal } => {
+                if let Some(Told { t, decision, state_index, telemetry }) = &self.told {
+                    let (t, decision, state_index) = (*t, *decision, *state_index);
+                    let telemetry = telemetry.clone();
+                    self.outputs.push_back(ControllerOutput::Telemetry {
+                        t,
+                        decision,
+                        state_index,
+                        telemetry,
+                    });
+                }
+                self.outputs.push_back(ControllerOutput::AwaitResult { goal });
+            }
             Phase::Start | Phase::Deciding(_) | Phase::Retry { .. } => self.try_decide(),
         }
     }
@@ -313,8 +340,10 @@ impl ControllerProtocol {
         let Phase::Sent { decision, state_index, t, goal, .. } = self.phase else { return };
         self.revision += 1;
         if accepted {
+            self.told = None;
             if let (Some(decision), Some(c)) = (decision, &self.controller) {
                 let telemetry = Box::new(*c.telemetry());
+                self.told = Some(Told { t, decision, state_index, telemetry: telemetry.clone() });
                 self.outputs.push_back(ControllerOutput::Telemetry { t, decision, state_index, telemetry });
             }
             self.outputs.push_back(ControllerOutput::AwaitResult { goal });
@@ -557,17 +586,21 @@ mod tests {
         assert_eq!(outputs(&mut b), first);
         // Accepted, then stopped while the move runs: the result is asked
         // for again.
+        let mut accepted = Vec::new();
         for c in [&mut a, &mut b] {
             c.handle_goal_response(true);
             let out = outputs(c);
             assert!(
                 matches!(out[..], [ControllerOutput::Telemetry { .. }, ControllerOutput::AwaitResult { goal }] if goal == first_goal)
             );
+            accepted = out;
         }
         let mut c = restarted(&b);
         c.handle_state(update(0, Cell::new(0, 1, 0), 0.0, Some(Cell::new(0, 0, 0))));
         c.handle_state(update(1, Cell::new(1, 1, 1), 0.0, None));
-        assert_eq!(outputs(&mut c), [ControllerOutput::AwaitResult { goal: first_goal }]);
+        // Its decision's telemetry again, then the result asked for: the node
+        // may have died before that sample left.
+        assert_eq!(outputs(&mut c), accepted);
         // The same learning and the same next decision, draws included.
         for p in [&mut a, &mut c] {
             p.handle_result(1, reached(Cell::new(0, 0, 0)), 2.2);
