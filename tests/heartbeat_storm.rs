@@ -53,7 +53,7 @@ struct Counts {
 /// A packet socket on `lo` taking every IPv4 packet once (the received copy).
 fn loopback_packet_socket() -> libc::c_int {
     let eth_p_ip = (libc::ETH_P_IP as u16).to_be();
-    // SAFETY: plain socket calls on values made here; every result is checked.
+    // SAFETY: plain socket calls on values made here; each result is checked.
     unsafe {
         let fd = libc::socket(libc::AF_PACKET, libc::SOCK_DGRAM, libc::c_int::from(eth_p_ip));
         assert!(
@@ -73,23 +73,30 @@ fn loopback_packet_socket() -> libc::c_int {
             std::mem::size_of::<libc::sockaddr_ll>() as u32,
         );
         assert_eq!(bound, 0, "bind to lo: {}", std::io::Error::last_os_error());
-        let buffer: libc::c_int = 16 << 20;
-        libc::setsockopt(
-            fd,
-            libc::SOL_SOCKET,
-            libc::SO_RCVBUFFORCE,
-            (&buffer as *const libc::c_int).cast(),
-            std::mem::size_of::<libc::c_int>() as u32,
-        );
+        // A large buffer, best effort: the sniffer reads as fast as it can.
+        set_socket_option(fd, libc::SO_RCVBUFFORCE, &(16 << 20));
+        // The sniffer's loop looks at its stop flag at least this often.
         let timeout = libc::timeval { tv_sec: 0, tv_usec: 100_000 };
-        libc::setsockopt(
-            fd,
-            libc::SOL_SOCKET,
-            libc::SO_RCVTIMEO,
-            (&timeout as *const libc::timeval).cast(),
-            std::mem::size_of::<libc::timeval>() as u32,
+        assert!(
+            set_socket_option(fd, libc::SO_RCVTIMEO, &timeout),
+            "SO_RCVTIMEO: {}",
+            std::io::Error::last_os_error()
         );
         fd
+    }
+}
+
+/// Sets socket option `name` of `fd` to `value`; whether it took it.
+fn set_socket_option<T>(fd: libc::c_int, name: libc::c_int, value: &T) -> bool {
+    // SAFETY: the value is a live `T` and its size is given with it.
+    unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            name,
+            (value as *const T).cast(),
+            std::mem::size_of::<T>() as u32,
+        ) == 0
     }
 }
 
@@ -185,6 +192,7 @@ fn a_reliable_writer_at_a_steady_rate_sends_no_heartbeat_per_acknowledgement() {
             let mut counts = Counts::default();
             let mut buffer = vec![0u8; 65536];
             while !stop.load(Ordering::SeqCst) {
+                // SAFETY: all zeroes is a valid `sockaddr_ll`.
                 let mut from: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
                 let mut from_len = std::mem::size_of::<libc::sockaddr_ll>() as u32;
                 // SAFETY: the buffer and the address are ours, their sizes given.

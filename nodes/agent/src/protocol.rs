@@ -215,16 +215,7 @@ impl ControllerProtocol {
         match self.phase {
             Phase::Sent { mv, goal, .. } => self.outputs.push_back(ControllerOutput::SendGoal { mv, goal }),
             Phase::Running { goal } => {
-                if let Some(Told { t, decision, state_index, telemetry }) = &self.told {
-                    let (t, decision, state_index) = (*t, *decision, *state_index);
-                    let telemetry = telemetry.clone();
-                    self.outputs.push_back(ControllerOutput::Telemetry {
-                        t,
-                        decision,
-                        state_index,
-                        telemetry,
-                    });
-                }
+                self.tell();
                 self.outputs.push_back(ControllerOutput::AwaitResult { goal });
             }
             Phase::Start | Phase::Deciding(_) | Phase::Retry { .. } => self.try_decide(),
@@ -340,12 +331,13 @@ impl ControllerProtocol {
         let Phase::Sent { decision, state_index, t, goal, .. } = self.phase else { return };
         self.revision += 1;
         if accepted {
-            self.told = None;
-            if let (Some(decision), Some(c)) = (decision, &self.controller) {
-                let telemetry = Box::new(*c.telemetry());
-                self.told = Some(Told { t, decision, state_index, telemetry: telemetry.clone() });
-                self.outputs.push_back(ControllerOutput::Telemetry { t, decision, state_index, telemetry });
-            }
+            self.told = decision.zip(self.controller.as_ref()).map(|(decision, c)| Told {
+                t,
+                decision,
+                state_index,
+                telemetry: Box::new(*c.telemetry()),
+            });
+            self.tell();
             self.outputs.push_back(ControllerOutput::AwaitResult { goal });
             self.phase = Phase::Running { goal };
         } else {
@@ -385,6 +377,13 @@ impl ControllerProtocol {
             c.learn(reward, &reached);
         }
         self.decide(reached, t);
+    }
+
+    /// Publishes the running goal's telemetry, if its decision has one.
+    fn tell(&mut self) {
+        if let Some(Told { t, decision, state_index, telemetry }) = self.told.clone() {
+            self.outputs.push_back(ControllerOutput::Telemetry { t, decision, state_index, telemetry });
+        }
     }
 
     fn abandon(&mut self) {

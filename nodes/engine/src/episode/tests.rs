@@ -26,16 +26,20 @@ fn the_same_seed_gives_the_same_time_series_bit_for_bit() {
     assert_ne!(a, run_episode(&other_seed, spec(Algorithm::QHtn, (0, 1, 0), (1, 1, 1))));
 }
 
-/// Counts what the action server publishes, wanting what is published
-/// again unchanged, as a recorder of the graph does.
+/// Counts what the action server publishes; `wants` what is published
+/// again unchanged, as a recorder of the graph does, or not.
 #[derive(Default)]
 struct Recording {
+    wants: bool,
     states: usize,
     markers: usize,
     decisions: Vec<(usize, f64)>,
 }
 
 impl EpisodeObserver for Recording {
+    fn wants_republished(&self) -> bool {
+        self.wants
+    }
     fn on_server_output(&mut self, output: &ServerOutput, _server: &ActionServerProtocol) {
         match output {
             ServerOutput::State { .. } => self.states += 1,
@@ -50,22 +54,6 @@ impl EpisodeObserver for Recording {
     }
 }
 
-/// Counts the same without wanting it.
-#[derive(Default)]
-struct Changes(Recording);
-
-impl EpisodeObserver for Changes {
-    fn wants_republished(&self) -> bool {
-        false
-    }
-    fn on_server_output(&mut self, output: &ServerOutput, server: &ActionServerProtocol) {
-        self.0.on_server_output(output, server);
-    }
-    fn on_controller_output(&mut self, output: &ControllerOutput, controller: &ControllerProtocol) {
-        self.0.on_controller_output(output, controller);
-    }
-}
-
 #[test]
 fn an_episode_runs_the_same_whether_or_not_its_observer_wants_what_is_published_again() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../launch_scripts/worlds/large.toml");
@@ -77,17 +65,18 @@ fn an_episode_runs_the_same_whether_or_not_its_observer_wants_what_is_published_
     {
         for algorithm in Algorithm::ALL {
             let spec = EpisodeSpec { algorithm, starts: starts.clone() };
-            let (mut all, mut changes) = (Recording::default(), Changes::default());
+            let mut all = Recording { wants: true, ..Recording::default() };
+            let mut changes = Recording::default();
             let a = Engine::new(c, spec.clone()).run(&mut all);
             let b = Engine::new(c, spec.clone()).run(&mut changes);
             assert_eq!(a, b, "{algorithm}");
             assert_eq!(a, run_episode(c, spec), "{algorithm}");
-            assert_eq!(all.decisions, changes.0.decisions, "{algorithm}");
+            assert_eq!(all.decisions, changes.decisions, "{algorithm}");
             // A state every 0.1 s per UAV at least, and markers, only when wanted.
             let ticks = (c.duration_s / c.physics.dt) as usize;
             assert!(all.states >= starts.len() * ticks / 5, "{algorithm}: {} states", all.states);
-            assert!(changes.0.states < all.states / 2, "{algorithm}: {} states", changes.0.states);
-            assert!(all.markers >= ticks / 5 && changes.0.markers == 0, "{algorithm}");
+            assert!(changes.states < all.states / 2, "{algorithm}: {} states", changes.states);
+            assert!(all.markers >= ticks / 5 && changes.markers == 0, "{algorithm}");
         }
     }
 }

@@ -886,6 +886,7 @@ impl MessageReceiver {
         // block: the receiving end is on this same thread.
         match self
           .acknack_sender
+          // (A NACK_FRAG has no final flag; `true`: it asks for no HEARTBEAT.)
           .try_send((self.source_guid_prefix, AckSubmessage::NackFrag(nackfrag), true))
         {
           Ok(_) => (),
