@@ -255,10 +255,12 @@ fn bags(config: &Config, repeats: usize) -> anyhow::Result<()> {
 /// node's CPU.
 fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
     use crate::launch::{
-        node_commands, spawn, stop_all, stop_flag, supervise, world_file_arg, CheckpointDir, Episode, Pacing,
+        node_commands, spawn, spawn_stamping, stop_all, stop_flag, supervise, world_file_arg, CheckpointDir,
+        Episode, Pacing,
     };
     use perpetua_engine::{run_episode, EpisodeSpec};
     use perpetua_ros::bench::{round_trip, setpoint_to_state, Latencies};
+    use perpetua_ros::hop_trace;
     use perpetua_ros::observer::EpisodeWatcher;
 
     let stop = stop_flag()?;
@@ -276,10 +278,20 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
     };
 
     // The baseline: a bare ros2-client round trip, in this run.
-    let rtt = round_trip(domain, 1000)?;
+    let rtt = round_trip(domain, 1000, None)?;
     println!(
         "ros2-client round trip (2 hops, echo on its own participant), 1000 samples: {}",
         quantiles(&rtt)
+    );
+    // The same, each ping after the processes slept: as a decision's hops
+    // come in a graph that waits between ticks.
+    let idle = Duration::from_millis(20);
+    let rtt_idle = round_trip(domain, 200, Some(idle))?;
+    println!(
+        "the same, each ping {} ms after the last pong, 200 samples: {}; p50 = {:.2} x back to back",
+        idle.as_millis(),
+        quantiles(&rtt_idle),
+        rtt_idle.quantile(0.5) / rtt.quantile(0.5)
     );
 
     // Latency: the physics follows this process's clock; the action server
@@ -327,6 +339,7 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         .into_iter()
         .chain([(Pacing::RealTime(0.0), 200.0, false), (Pacing::Lockstep, 200.0, false)])
         .chain([50.0, 100.0].map(|x| (Pacing::RealTime(x), 20.0, true)));
+    let mut hop_rows = Vec::new();
     for (pacing, sim_s, checkpointed) in rows {
         let checkpoints = checkpointed.then(|| CheckpointDir::new("bench")).transpose()?;
         let mut c = config.clone();
@@ -345,7 +358,11 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
             service_mapping: "enhanced".into(),
             checkpoints: checkpoints.as_ref().map(CheckpointDir::path),
         };
-        let mut nodes = spawn(&node_commands(&episode), Some(domain), true)?;
+        // The nodes stamp the steps of their decisions (perpetua_ros::hop_trace)
+        // into a directory of the row's, removed with it as checkpoints are.
+        let row_stamps = CheckpointDir::new("bench-hops")?;
+        let mut nodes =
+            spawn_stamping(&node_commands(&episode), Some(domain), true, Some(row_stamps.path()))?;
         let outcome = supervise(&mut nodes, &stop, false, || {
             watcher.poll();
         });
@@ -371,6 +388,14 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
             Pacing::RealTime(x) => format!("real-time factor {x}"),
             Pacing::Lockstep => "lockstep".to_owned(),
         } + if checkpointed { ", checkpoints as launch keeps them" } else { "" };
+        let tick_us = match pacing {
+            Pacing::RealTime(x) if x > 0.0 => Some(c.physics.dt / x * 1e6),
+            _ => None,
+        };
+        let hops = hop_trace::read_dir(row_stamps.path()).map_err(|e| {
+            anyhow::anyhow!("reading the nodes' decision-step stamps in {}: {e}", row_stamps.path().display())
+        })?;
+        hop_rows.push((label.clone(), tick_us, hop_trace::decisions(&hops)));
         println!(
             "| {label} | {sim_s} | {wall:.2} | {:.1} | {decisions} | {inproc_decisions} | {:.2} | {} / {} | {} / {} |",
             sim_s / wall,
@@ -381,6 +406,8 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
             ticks(1.0)
         );
     }
+
+    print_decision_hops(&hop_rows);
 
     // An idle graph: the action server and the physics with no controller,
     // so no goal: at real-time factor 1 the physics still ticks (50 a second,
@@ -398,6 +425,47 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         println!("| {label} | {server:.2} | {physics:.2} |");
     }
     Ok(())
+}
+
+/// Where each row's decisions spent their wall time, step by step: the
+/// median of each step over the row's decisions (a step's median, not a
+/// share of the total's).
+fn print_decision_hops(rows: &[(String, Option<f64>, Vec<perpetua_ros::hop_trace::DecisionHops>)]) {
+    use perpetua_ros::hop_trace::DecisionHops;
+    println!(
+        "\nWhere a decision's wall time goes, us, median over the row's decisions (each node stamps the steps; \
+         from the physics' tick that ends a move to the physics taking the next move's setpoint):\n"
+    );
+    println!(
+        "| pacing | wall tick | decisions | tick -> pose at server | -> result out | -> result at controller | \
+         decides, goal out | -> goal at server | -> setpoint out | -> setpoint at physics | total | total, ticks |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (label, tick_us, decisions) in rows {
+        let median = |f: fn(&DecisionHops) -> f64| {
+            let mut v: Vec<f64> = decisions.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied()
+        };
+        let us = |f: fn(&DecisionHops) -> f64| median(f).map_or("-".to_owned(), |m| format!("{m:.0}"));
+        let ticks = match (median(|d| d.total), tick_us) {
+            (Some(total), Some(tick)) => format!("{:.1}", total / tick),
+            _ => "-".to_owned(),
+        };
+        println!(
+            "| {label} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {ticks} |",
+            tick_us.map_or("-".to_owned(), |t| format!("{t:.0}")),
+            decisions.len(),
+            us(|d| d.pose),
+            us(|d| d.server_result),
+            us(|d| d.result),
+            us(|d| d.decide),
+            us(|d| d.goal),
+            us(|d| d.server_setpoint),
+            us(|d| d.setpoint),
+            us(|d| d.total),
+        );
+    }
 }
 
 /// How long an idle graph is measured, s.

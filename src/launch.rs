@@ -79,6 +79,9 @@ struct NodeCommand {
     args: Vec<String>,
     domain: Option<u16>,
     quiet: bool,
+    /// Where the node keeps its decision-step stamps, if it does
+    /// (`perpetua_ros::hop_trace`).
+    hop_trace: Option<PathBuf>,
 }
 
 impl NodeCommand {
@@ -91,6 +94,9 @@ impl NodeCommand {
         }
         if self.quiet {
             cmd.stderr(std::process::Stdio::null());
+        }
+        if let Some(dir) = &self.hop_trace {
+            cmd.env(perpetua_ros::hop_trace::ENV, dir);
         }
         perpetua::die_with_parent(&mut cmd);
         cmd.spawn().with_context(|| format!("starting node {name}"))
@@ -337,9 +343,21 @@ pub(crate) fn spawn(
     domain: Option<u16>,
     quiet: bool,
 ) -> anyhow::Result<Vec<Running>> {
+    spawn_stamping(commands, domain, quiet, None)
+}
+
+/// As [`spawn`], the nodes keeping their decision-step stamps in
+/// `hop_trace` if given (`perpetua bench --dds`).
+pub(crate) fn spawn_stamping(
+    commands: &[(String, String, Vec<String>)],
+    domain: Option<u16>,
+    quiet: bool,
+    hop_trace: Option<&Path>,
+) -> anyhow::Result<Vec<Running>> {
     let mut nodes = Vec::new();
     for (name, program, args) in commands {
-        let command = NodeCommand { program: program.clone(), args: args.clone(), domain, quiet };
+        let hop_trace = hop_trace.map(Path::to_path_buf);
+        let command = NodeCommand { program: program.clone(), args: args.clone(), domain, quiet, hop_trace };
         let child = command.spawn(name)?;
         nodes.push(Running { name: name.clone(), child, command: Some(command), respawns: Vec::new() });
     }

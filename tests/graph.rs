@@ -397,3 +397,44 @@ fn the_nodes_fly_an_episode_with_the_cyclone_service_mapping() {
         seen.iter().all(|s| s.len() >= 5).then_some(())
     });
 }
+
+#[test]
+fn the_nodes_stamp_each_decisions_steps_in_the_order_a_decision_takes_them() {
+    // `perpetua bench --dds` lines up these stamps; any launch keeps them
+    // when PERPETUA_HOP_TRACE names a directory.
+    use perpetua_ros::hop_trace::{self, Step};
+    let domain = domain(7);
+    let stamps_dir = tempfile::tempdir().unwrap();
+    let mut command = std::process::Command::new(perpetua());
+    command
+        .args(["launch", "--duration", "30", "--lockstep", "--algorithm", "q", "--no-record"])
+        .env(hop_trace::ENV, stamps_dir.path());
+    let mut launch = spawn_on(command, domain, "LOCALHOST");
+    let status = until("the end of the launch", 60, || launch.0.try_wait().unwrap());
+    assert!(status.success(), "perpetua launch failed: {status}");
+
+    // Written as each node left: the physics, the action server and both
+    // controllers.
+    let stamps = hop_trace::read_dir(stamps_dir.path()).unwrap();
+    for step in [
+        Step::Tick,
+        Step::PoseIn,
+        Step::ResultOut,
+        Step::ResultIn,
+        Step::GoalOut,
+        Step::GoalIn,
+        Step::SetpointOut,
+        Step::SetpointIn,
+    ] {
+        assert!(stamps.iter().any(|s| s.step == step), "no {step:?} stamped");
+    }
+    let decisions = hop_trace::decisions(&stamps);
+    assert!(decisions.len() >= 10, "{} decisions lined up", decisions.len());
+    for d in &decisions {
+        // Each step follows the one before it, across the processes: the
+        // steps add up to the whole, none cut short at zero.
+        let steps = [d.pose, d.server_result, d.result, d.decide, d.goal, d.server_setpoint, d.setpoint];
+        let sum: f64 = steps.iter().sum();
+        assert!((sum - d.total).abs() < 0.01 && d.total > 0.0, "{d:?}");
+    }
+}

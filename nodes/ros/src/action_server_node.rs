@@ -34,6 +34,7 @@ use crate::graph::{
     goal_id, header, latched_qos, point, point3, reward_topic, ros_goal_id, seconds, state_message,
     state_topic, stream_qos, time, uav_topic, EVENT_DEPTH,
 };
+use crate::hop_trace::{self, Step};
 use crate::runtime::{self, Allowed, ParamSpec, RosNode};
 use crate::{config_params, load_config, service_mapping, MAX_UAVS, SERVICE_MAPPINGS};
 
@@ -123,11 +124,14 @@ fn publish_outputs(
     while let Some(o) = protocol.poll_output() {
         let now = protocol.now();
         match o {
-            ServerOutput::Setpoint { uav, position } => logged(
-                ros,
-                "publishing a setpoint",
-                out.setpoints[uav].publish(PointStamped { header: header(now), point: point(&position) }),
-            ),
+            ServerOutput::Setpoint { uav, position } => {
+                hop_trace::stamp(Step::SetpointOut, uav, now);
+                logged(
+                    ros,
+                    "publishing a setpoint",
+                    out.setpoints[uav].publish(PointStamped { header: header(now), point: point(&position) }),
+                )
+            }
             ServerOutput::State { uav } => logged(
                 ros,
                 "publishing a state",
@@ -161,6 +165,7 @@ fn publish_outputs(
             ServerOutput::GoalEnded { uav, goal } => {
                 let Some(g) = protocol.goal(uav, goal) else { continue };
                 let (status, result) = (status_enum(g.status), result_message(protocol, uav, g));
+                hop_trace::stamp(Step::ResultOut, uav, now);
                 for req in waiting_results.remove(&(uav, goal)).unwrap_or_default() {
                     let response = GetResultResponse { status, result: result.clone() };
                     logged(ros, "sending a move result", out.moves[uav].send_result(req, response));
@@ -313,6 +318,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         ros.log(LogLevel::Info, "poses from the physics again");
                     }
                     ros.accept_sample(sample, format_args!("pose of UAV {uav}"), |pose| {
+                        hop_trace::stamp(Step::PoseIn, uav, seconds(&pose.header.stamp));
                         protocol.handle_pose(uav, seconds(&pose.header.stamp), point3(&pose.pose.position))
                     });
                 }
@@ -323,6 +329,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                             &request.goal.r#move,
                             point3(&request.goal.target),
                         );
+                        hop_trace::stamp(Step::GoalIn, uav, protocol.now());
                         let verdict = protocol.handle_goal(uav, goal_id(request.goal_id), goal);
                         // Kept before it is answered: a server restarted
                         // after the answer knows the goal it accepted.

@@ -99,8 +99,10 @@ const PONG: &str = "/perpetua_bench/pong";
 /// on `domain`: this one publishes a `/clock`-sized sample on
 /// `/perpetua_bench/ping`, an echo on a thread of its own (its own
 /// participant and tokio runtime, waiting on the async stream as a node
-/// does) publishes it back on `/perpetua_bench/pong`. Two DDS hops.
-pub fn round_trip(domain: u16, samples: usize) -> anyhow::Result<Latencies> {
+/// does) publishes it back on `/perpetua_bench/pong`. Two DDS hops. Each
+/// ping waits `idle` after the last pong first, if given: a graph's
+/// decision comes after its processes slept, which costs a hop more.
+pub fn round_trip(domain: u16, samples: usize, idle: Option<Duration>) -> anyhow::Result<Latencies> {
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let echo = std::thread::spawn(move || -> anyhow::Result<()> {
         let mut node = bench_node(domain, "perpetua_bench_echo")?;
@@ -139,6 +141,9 @@ pub fn round_trip(domain: u16, samples: usize) -> anyhow::Result<Latencies> {
         let mut latencies = Vec::with_capacity(samples);
         for k in 1..=samples {
             let stamp = time(k as f64 * 1e-3);
+            if let Some(idle) = idle {
+                tokio::time::sleep(idle).await;
+            }
             let start = Instant::now();
             ping.publish(Clock { clock: stamp.clone() }).map_err(|e| anyhow!("{e:?}"))?;
             let echoed =

@@ -27,6 +27,7 @@ use crate::graph::{
     clock_reader_qos, latched_qos, point3, ros_goal_id, seconds, state_of_message, state_topic, stream_qos,
     uav_topic, EVENT_DEPTH,
 };
+use crate::hop_trace::{self, Step};
 use crate::runtime::{self, Allowed, ParamSpec, RosNode};
 use crate::{config_params, load_config, service_mapping, MAX_UAVS, SERVICE_MAPPINGS};
 
@@ -216,6 +217,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                         protocol.handle_goal_response(response.accepted);
                     }
                     Answer::Result(result) => {
+                        hop_trace::stamp(Step::ResultIn, uav, seconds(&result.state.header.stamp));
                         silence.answered(ros);
                         in_flight = InFlight::None;
                         // The action server publishes another UAV's new
@@ -249,6 +251,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
             while let Some(out) = protocol.poll_output() {
                 match out {
                     ControllerOutput::SendGoal { mv, goal } => {
+                        hop_trace::stamp(Step::GoalOut, uav, 0.0);
                         let request = Move_Goal { r#move: mv.name().to_owned(), ..Default::default() };
                         in_flight = InFlight::Sent { goal, request, answer: None }.again(&client);
                         silence.asking(&in_flight);

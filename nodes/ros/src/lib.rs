@@ -13,6 +13,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod controller_node;
 pub mod graph;
+pub mod hop_trace;
 pub mod observer;
 pub mod physics_node;
 pub mod ros_args;

@@ -20,6 +20,7 @@ use ros2_client::Publisher;
 
 use crate::checkpoint::Checkpoint;
 use crate::graph::{latched_qos, point3, seconds, stream_qos, time, uav_topic};
+use crate::hop_trace::{self, Step};
 use crate::runtime::{self, Allowed, ParamSpec, RosNode};
 use crate::{config_params, load_config};
 
@@ -203,6 +204,7 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
         while let Some(out) = protocol.poll_output() {
             match out {
                 PhysicsOutput::Tick { t, .. } => {
+                    hop_trace::stamp(Step::Tick, 0, t);
                     publish_poses(protocol, t)?;
                     if let Some(c) = &clock_pub {
                         dropped_or_fatal(&ros, &dropped, "/clock", c.publish(Clock { clock: time(t) }))?;
@@ -421,5 +423,6 @@ fn take_waiting_setpoints(
 /// A setpoint as the protocol takes it (with its stamp, the move's start),
 /// or why it is refused.
 fn apply_setpoint(protocol: &mut PhysicsProtocol, uav: usize, sp: &PointStamped) -> Result<(), String> {
+    hop_trace::stamp(Step::SetpointIn, uav, seconds(&sp.header.stamp));
     protocol.handle_setpoint_at(uav, point3(&sp.point), seconds(&sp.header.stamp)).map_err(|e| e.to_string())
 }

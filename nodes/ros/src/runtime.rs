@@ -289,6 +289,8 @@ pub struct RosNode {
     spinner_stopped: Option<tokio::sync::oneshot::Receiver<String>>,
     signalled: Option<tokio::sync::watch::Receiver<bool>>,
     parameter_sets: Option<tokio::sync::mpsc::UnboundedReceiver<(String, ParameterValue)>>,
+    /// Writes the decision-step stamps, if kept, as the node leaves.
+    _hop_trace: HopTraceOnDrop,
     /// Last, so that it drops after `node`, whose drop stops the spinner.
     _spinner: SpinnerThread,
 }
@@ -304,6 +306,16 @@ impl Drop for SpinnerThread {
         if let Some(thread) = self.0.take() {
             let _ = thread.join();
         }
+    }
+}
+
+/// Writes this process's decision-step stamps when dropped
+/// ([`crate::hop_trace`]; nothing unless they are kept).
+struct HopTraceOnDrop;
+
+impl Drop for HopTraceOnDrop {
+    fn drop(&mut self) {
+        crate::hop_trace::write_out();
     }
 }
 
@@ -554,6 +566,7 @@ impl RosNode {
             spinner_stopped: Some(stopped_rx),
             signalled: Some(signal_rx),
             parameter_sets: Some(set_rx),
+            _hop_trace: HopTraceOnDrop,
             _spinner: SpinnerThread(Some(spinner)),
         })
     }
