@@ -416,16 +416,7 @@ fn the_nodes_stamp_each_decisions_steps_in_the_order_a_decision_takes_them() {
     // Written as each node left: the physics, the action server and both
     // controllers.
     let stamps = hop_trace::read_dir(stamps_dir.path()).unwrap();
-    for step in [
-        Step::Tick,
-        Step::PoseIn,
-        Step::ResultOut,
-        Step::ResultIn,
-        Step::GoalOut,
-        Step::GoalIn,
-        Step::SetpointOut,
-        Step::SetpointIn,
-    ] {
+    for step in Step::ALL {
         assert!(stamps.iter().any(|s| s.step == step), "no {step:?} stamped");
     }
     let decisions = hop_trace::decisions(&stamps);

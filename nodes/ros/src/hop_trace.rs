@@ -40,7 +40,8 @@ pub enum Step {
 }
 
 impl Step {
-    const ALL: [Step; 8] = [
+    /// Every step, in the order a decision takes them.
+    pub const ALL: [Step; 8] = [
         Step::Tick,
         Step::PoseIn,
         Step::ResultOut,
