@@ -107,9 +107,10 @@ pub fn stamp(step: Step, uav: usize, t: f64) {
     }
 }
 
-/// Writes this process's stamps to `<dir>/<pid>.hops` (called once, as
-/// the node leaves). A failure is said on stderr: it loses a measurement,
-/// not the episode.
+/// Writes this process's stamps so far to `<dir>/<pid>.hops`, appending
+/// (as a node leaves; a process that started a second node adds its
+/// stamps after the first's). A failure is said on stderr: it loses a
+/// measurement, not the episode.
 pub fn write_out() {
     let Some(r) = recorder() else { return };
     let stamps = match r.stamps.lock() {
@@ -117,7 +118,7 @@ pub fn write_out() {
         Err(_) => return,
     };
     let path = r.dir.join(format!("{}.hops", std::process::id()));
-    let written = std::fs::File::create(&path).and_then(|f| {
+    let written = std::fs::OpenOptions::new().create(true).append(true).open(&path).and_then(|f| {
         let mut w = std::io::BufWriter::new(f);
         for s in &stamps {
             writeln!(w, "{} {} {} {:?}", s.wall_ns, s.step.name(), s.uav, s.t)?;
