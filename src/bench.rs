@@ -431,6 +431,7 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
 /// median of each step over the row's decisions (a step's median, not a
 /// share of the total's).
 fn print_decision_hops(rows: &[(String, Option<f64>, Vec<perpetua_ros::hop_trace::DecisionHops>)]) {
+    use perpetua_ros::bench::Latencies;
     use perpetua_ros::hop_trace::DecisionHops;
     println!(
         "\nWhere a decision's wall time goes, us, median over the row's decisions (each node stamps the steps; \
@@ -443,9 +444,8 @@ fn print_decision_hops(rows: &[(String, Option<f64>, Vec<perpetua_ros::hop_trace
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (label, tick_us, decisions) in rows {
         let median = |f: fn(&DecisionHops) -> f64| {
-            let mut v: Vec<f64> = decisions.iter().map(f).collect();
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied()
+            (!decisions.is_empty())
+                .then(|| Latencies::sorted(decisions.iter().map(f).collect()).quantile(0.5))
         };
         let us = |f: fn(&DecisionHops) -> f64| median(f).map_or("-".to_owned(), |m| format!("{m:.0}"));
         let ticks = match (median(|d| d.total), tick_us) {

@@ -33,7 +33,8 @@ impl Latencies {
         self.0[i]
     }
 
-    fn sorted(mut v: Vec<f64>) -> Self {
+    /// The samples `v`, sorted.
+    pub fn sorted(mut v: Vec<f64>) -> Self {
         v.sort_by(f64::total_cmp);
         Self(v)
     }

@@ -25,7 +25,8 @@ pub enum Step {
     Tick,
     /// The action server took UAV `uav`'s pose of the tick at `t`.
     PoseIn,
-    /// The action server put out the result of UAV `uav`'s move, ended at `t`.
+    /// The action server released the result of UAV `uav`'s move, ended
+    /// at `t`, to the result requests waiting for it.
     ResultOut,
     /// UAV `uav`'s controller took the result of its move, ended at `t`.
     ResultIn,
