@@ -63,6 +63,7 @@ pub(crate) fn default_bag_dir(prefix: &str) -> PathBuf {
 }
 
 pub(crate) fn record(args: &RecordArgs) -> anyhow::Result<()> {
+    perpetua_ros::runtime::exit_on_panic();
     let dir = args.out.clone().unwrap_or_else(|| default_bag_dir("record"));
     let stop = perpetua_ros::bag_nodes::stop_on_signals()?;
     eprintln!("perpetua record: recording into {}; SIGINT or SIGTERM finishes the bag", dir.display());
@@ -73,6 +74,7 @@ pub(crate) fn record(args: &RecordArgs) -> anyhow::Result<()> {
 }
 
 pub(crate) fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
+    perpetua_ros::runtime::exit_on_panic();
     let sent = perpetua_ros::bag_nodes::replay(&args.bag, args.rate, args.topics.as_deref(), args.clock)?;
     eprintln!("perpetua replay: published {sent} messages");
     Ok(())

@@ -67,9 +67,57 @@ pub(crate) struct Running {
     name: String,
     child: Child,
     /// How it was started, to start it again.
-    command: Option<NodeCommand>,
+    command: Option<Start>,
     /// When it was started again, lately.
     respawns: Vec<Instant>,
+}
+
+/// How a supervised process is started, and started again.
+enum Start {
+    Node(NodeCommand),
+    Recorder(RecorderCommand),
+}
+
+impl Start {
+    fn spawn(&mut self, name: &str) -> anyhow::Result<Child> {
+        match self {
+            Start::Node(command) => command.spawn(name),
+            Start::Recorder(command) => command.spawn(),
+        }
+    }
+}
+
+/// The recorder of a launch. A bag is written once, so a recorder started
+/// again records into a bag of its own beside the first: the first bag's
+/// directory with `.1`, `.2`, ... after its name.
+struct RecorderCommand {
+    dir: PathBuf,
+    uavs: usize,
+    /// The bags it was started into, the first first.
+    bags: Vec<PathBuf>,
+}
+
+impl RecorderCommand {
+    fn spawn(&mut self) -> anyhow::Result<Child> {
+        let bag = match self.bags.len() {
+            0 => self.dir.clone(),
+            n => {
+                let mut name = self.dir.file_name().unwrap_or_default().to_owned();
+                name.push(format!(".{n}"));
+                self.dir.with_file_name(name)
+            }
+        };
+        let exe = std::env::current_exe().context("finding the perpetua executable")?;
+        let mut cmd = Command::new(exe);
+        cmd.arg("record").arg("--out").arg(&bag).arg("--uavs").arg(self.uavs.to_string());
+        perpetua::die_with_parent(&mut cmd);
+        let child = cmd.spawn().context("starting the recorder")?;
+        if !self.bags.is_empty() {
+            eprintln!("perpetua launch: the recorder records on into {}", bag.display());
+        }
+        self.bags.push(bag);
+        Ok(child)
+    }
 }
 
 /// A node program and its arguments, as spawned.
@@ -359,7 +407,12 @@ pub(crate) fn spawn_stamping(
         let hop_trace = hop_trace.map(Path::to_path_buf);
         let command = NodeCommand { program: program.clone(), args: args.clone(), domain, quiet, hop_trace };
         let child = command.spawn(name)?;
-        nodes.push(Running { name: name.clone(), child, command: Some(command), respawns: Vec::new() });
+        nodes.push(Running {
+            name: name.clone(),
+            child,
+            command: Some(Start::Node(command)),
+            respawns: Vec::new(),
+        });
     }
     Ok(nodes)
 }
@@ -390,7 +443,7 @@ pub(crate) fn supervise(
                 }
                 let died = format!("node {} died with {}", n.name, describe(status));
                 n.respawns.retain(|at| at.elapsed() < RESPAWN_WINDOW);
-                match &n.command {
+                match &mut n.command {
                     Some(command) if respawn && n.respawns.len() < RESPAWN_LIMIT => {
                         eprintln!("perpetua: {died}; starting it again");
                         n.child = command.spawn(&n.name)?;
@@ -478,33 +531,41 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         std::env::var("ROS_DOMAIN_ID").unwrap_or_else(|_| "0".into())
     );
     let started = Instant::now();
-    let mut recorder = if args.no_record {
+    let recorder = if args.no_record {
         None
     } else {
         let dir = args.record.clone().unwrap_or_else(|| crate::bags::default_bag_dir("launch"));
         eprintln!("perpetua launch: recording into {}", dir.display());
-        let exe = std::env::current_exe().context("finding the perpetua executable")?;
-        let child = Command::new(exe)
-            .arg("record")
-            .arg("--out")
-            .arg(&dir)
-            .arg("--uavs")
-            .arg(starts.len().to_string())
-            .spawn()
-            .context("starting the recorder")?;
+        let mut command = Start::Recorder(RecorderCommand { dir, uavs: starts.len(), bags: Vec::new() });
+        let child = command.spawn("recorder")?;
         // The recorder's readers should match before the first tick.
         std::thread::sleep(Duration::from_millis(500));
-        Some(Running { name: "recorder".into(), child, command: None, respawns: Vec::new() })
+        Some(Running { name: "recorder".into(), child, command: Some(command), respawns: Vec::new() })
     };
     let mut nodes = spawn(&node_commands(&episode), None, false)?;
     eprintln!("perpetua launch: the nodes' checkpoints are in {}", checkpoints.path().display());
+    // The recorder is supervised with the nodes: without --respawn its death
+    // ends the launch with an error naming it, with it, it records on.
+    let recording = recorder.is_some();
+    nodes.extend(recorder);
     let outcome = supervise(&mut nodes, &stop, args.respawn, || {});
+    let recorder = if recording { nodes.pop() } else { None };
     stop_all(&mut nodes);
     // The recorder last, so that it has the nodes' last messages.
-    if let Some(r) = recorder.take() {
+    if let Some(r) = recorder {
         std::thread::sleep(Duration::from_millis(300));
         let mut r = [r];
         stop_all(&mut r);
+        if let Some(Start::Recorder(command)) = &r[0].command {
+            if command.bags.len() > 1 {
+                let bags: Vec<String> = command.bags.iter().map(|b| b.display().to_string()).collect();
+                eprintln!(
+                    "perpetua launch: the recorder was started again; the episode is in {} bags: {}",
+                    bags.len(),
+                    bags.join(", ")
+                );
+            }
+        }
     }
     match outcome? {
         true => eprintln!(

@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 /// Runs a node program and turns its error into a message and exit code 1.
 pub fn node_main(name: &str, args: Vec<String>) -> ExitCode {
+    perpetua_ros::runtime::exit_on_panic();
     match perpetua_ros::run_node(name, args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

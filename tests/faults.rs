@@ -486,3 +486,44 @@ fn a_chaos_run_of_ten_random_kills_in_one_episode_loses_nothing() {
     eprintln!("chaos seed {seed}: {faults:?}");
     run_with_faults(domain(1), "4", at + 20.0, &faults);
 }
+
+#[test]
+fn a_killed_recorder_is_started_again_into_a_bag_of_its_own_and_both_bags_read() {
+    let d = domain(7);
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("episode");
+    let bag_arg = bag.display().to_string();
+    let mut launch =
+        start(d, &["launch", "--respawn", "--rtf", "5", "--duration", "12", "--record", &bag_arg]);
+    let pid = launch.0.id();
+    let recorder = until("the recorder", 30, || children_with(pid, "record").first().copied());
+    // It has begun its bag: the MCAP file is there.
+    until("the first bag's file", 30, || bag.join("episode_0.mcap").exists().then_some(()));
+    unsafe { libc::kill(recorder, libc::SIGKILL) };
+    until("the recorder started again", 30, || {
+        let now = children_with(pid, "record");
+        (now.len() == 1 && now[0] != recorder).then_some(())
+    });
+    let status = until("the end of the episode", 120, || launch.0.try_wait().unwrap());
+    assert!(status.success(), "the launch whose recorder was killed: {status:?}");
+    // The second bag is complete; the first, torn by the kill, recovers.
+    let second = dir.path().join("episode.1");
+    let info = Command::new(common::perpetua()).arg("bag").arg("info").arg(&second).output().unwrap();
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(
+        info.status.success(),
+        "bag info {}: {text}{}",
+        second.display(),
+        String::from_utf8_lossy(&info.stderr)
+    );
+    assert!(text.contains("/uav_0/telemetry"), "{text}");
+    let recovered = dir.path().join("recovered");
+    let out = Command::new(common::perpetua())
+        .arg("bag")
+        .arg("recover")
+        .arg(&bag)
+        .arg(&recovered)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "bag recover {}: {}", bag.display(), String::from_utf8_lossy(&out.stderr));
+}

@@ -85,6 +85,11 @@ echo "tests/run.sh: pip install ./python"
 PATH="$PWD/$venv/bin:$PATH" "$venv/bin/pip" install --quiet --disable-pip-version-check \
   --no-build-isolation --no-deps --force-reinstall ./python
 
+# RustDDS's own unit tests with perpetua's changes (patches/rustdds), its
+# dev-dependencies pinned by its Cargo.lock; a target directory of their
+# own, as the crate is not a member of the workspace.
+CARGO_TARGET_DIR="$PWD/target/rustdds-unit" cargo test --locked --manifest-path patches/rustdds/Cargo.toml --lib
+
 # Tests run in release: the experiment-level tests simulate hours of
 # episodes, which takes seconds optimised and minutes in debug.
 cargo test --release --workspace --all-features --all-targets "$@"

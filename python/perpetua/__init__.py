@@ -12,11 +12,12 @@ See README "For RL researchers" and SPEC "The Python environment".
 
 from . import agents
 from ._core import check_config, compare, experiment
-from .env import PerpetuaAECEnv, PerpetuaParallelEnv, env, parallel_env
+from .env import PerpetuaAECEnv, PerpetuaParallelEnv, ResetNeeded, env, parallel_env
 
 __all__ = [
     "PerpetuaAECEnv",
     "PerpetuaParallelEnv",
+    "ResetNeeded",
     "agents",
     "check_config",
     "compare",

@@ -31,10 +31,33 @@ from pettingzoo import AECEnv, ParallelEnv
 
 from . import _core
 
-__all__ = ["PerpetuaParallelEnv", "PerpetuaAECEnv", "parallel_env", "env"]
+__all__ = ["PerpetuaParallelEnv", "PerpetuaAECEnv", "ResetNeeded", "parallel_env", "env"]
 
 _DIRECTIONS = 5
 _TIME_REWARDS = 3
+
+
+class ResetNeeded(gymnasium.error.ResetNeeded, RuntimeError):
+    """step() without an episode: before the first reset(), or after the
+    last step of one. Gymnasium's ResetNeeded, and a RuntimeError."""
+
+
+def _sequence(value: Any, what: str) -> list:
+    """`value` as a list, or the TypeError naming `what`."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise TypeError(f"{what} must be a list of [ix, iy, iz] way-points, got {value!r}")
+    return list(value)
+
+
+def _int64(value: Any, what: str) -> int:
+    """`value` as an integer the engine takes, or the error naming `what`."""
+    try:
+        v = operator.index(value)
+    except TypeError:
+        raise TypeError(f"{what}: {value!r} is not an integer") from None
+    if not -(2**63) <= v < 2**63:
+        raise ValueError(f"{what}: {v} is out of range; a way-point index is a small non-negative integer")
+    return v
 
 
 def _config_kwargs(config: dict[str, Any]) -> tuple[str | None, dict[str, Any], list[str], str]:
@@ -129,13 +152,20 @@ class PerpetuaParallelEnv(ParallelEnv):
         ``"starts"``: a list of ``[ix, iy, iz]`` way-points, one per UAV).
         Without a seed, the seeds follow on from the last one given (the
         configuration's ``seed`` at first)."""
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict (e.g. {{'starts': [[0, 0, 0], ...]}}), got {options!r}")
         starts = (options or {}).get("starts")
         if starts is not None:
-            starts = [[operator.index(v) for v in s] for s in starts]
+            starts = [[_int64(v, "options['starts']") for v in s] for s in _sequence(starts, "options['starts']")]
         if seed is not None:
-            seed = operator.index(seed)
+            try:
+                seed = operator.index(seed)
+            except TypeError:
+                raise TypeError(f"seed {seed!r} is not an integer; give an integer from 0 to 2**64 - 1") from None
             if seed < 0:
                 raise ValueError(f"seed {seed} is negative; give an integer from 0 to 2**64 - 1")
+            if seed >= 2**64:
+                raise ValueError(f"seed {seed} is too large; give an integer from 0 to 2**64 - 1")
         self._core.reset(seed, starts)
         self.agents = self.possible_agents[:]
         observations, _, _, infos = self._view()
@@ -143,7 +173,11 @@ class PerpetuaParallelEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
-            raise RuntimeError("the episode is over; call reset()")
+            if self._masks is None:
+                raise ResetNeeded("call reset() before step()")
+            raise ResetNeeded("the episode is over; call reset()")
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict of agent to action, got {actions!r}")
         unknown = [a for a in actions if a not in self._ids]
         if unknown:
             raise ValueError(f"unknown agent {unknown[0]!r}; the agents are {', '.join(self.possible_agents)}")
@@ -151,13 +185,7 @@ class PerpetuaParallelEnv(ParallelEnv):
         for agent, action in actions.items():
             if action is None:
                 continue
-            try:
-                chosen.append((self._ids[agent], operator.index(action)))
-            except TypeError:
-                raise ValueError(
-                    f"{agent}: action {action!r} is not an integer; the action space is Discrete(6): "
-                    + ", ".join(f"{i} ({m})" for i, m in enumerate(self._core.moves))
-                ) from None
+            chosen.append((self._ids[agent], self._action_index(agent, action)))
         self._core.step(chosen)
         observations, rewards, over, infos = self._view()
         terminations = dict.fromkeys(self.agents, False)
@@ -165,6 +193,20 @@ class PerpetuaParallelEnv(ParallelEnv):
         if over:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
+
+    def _action_index(self, agent: str, action: Any) -> int:
+        """`action` as an index into the moves, or the ValueError naming
+        `agent` and the action space."""
+        moves = self._core.moves
+        space = f"Discrete({len(moves)}): " + ", ".join(f"{i} ({m})" for i, m in enumerate(moves))
+        try:
+            index = operator.index(action)
+        except TypeError:
+            raise ValueError(f"{agent}: action {action!r} is not an integer; the action space is {space}") from None
+        if not -(2**63) <= index < 2**63:
+            # The engine checks the rest, naming the legal moves.
+            raise ValueError(f"{agent}: action {index} is outside the action space {space}")
+        return index
 
     def close(self):
         pass
@@ -240,16 +282,15 @@ class PerpetuaAECEnv(AECEnv):
         return self._observations[agent]
 
     def step(self, action):
+        if not hasattr(self, "agent_selection"):
+            raise ResetNeeded("call reset() before step()")
         agent = self.agent_selection
         if self.terminations[agent] or self.truncations[agent]:
             self._was_dead_step(action)
             return
         if action is None:
             raise ValueError(f"{agent} acts now; give it an action (None is only for an agent whose episode is over)")
-        try:
-            action = operator.index(action)
-        except TypeError:
-            raise ValueError(f"{agent}: action {action!r} is not an integer") from None
+        action = self._parallel._action_index(agent, action)
         self._parallel.core.check_action(self._parallel._ids[agent], action)
         self._cumulative_rewards[agent] = 0.0
         self._actions[agent] = action

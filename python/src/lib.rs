@@ -659,6 +659,15 @@ fn compare<'py>(py: Python<'py>, a: Vec<f64>, b: Vec<f64>) -> PyResult<Bound<'py
             b.len()
         )));
     }
+    // A NaN or an infinity has no rank and no mean: the statistics panicked
+    // on it, and a Rust panic reached Python as a BaseException.
+    for (name, sample) in [("a", &a), ("b", &b)] {
+        if let Some((i, v)) = sample.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "sample {name}: value {i} is {v}; every value must be a finite number"
+            )));
+        }
+    }
     let t = perpetua_engine::stats::TwoSamples::of(&a, &b);
     let d = PyDict::new(py);
     d.set_item("n_a", t.a.n)?;

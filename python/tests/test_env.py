@@ -213,3 +213,37 @@ def test_a_world_file_and_three_uavs():
     )
     assert env.possible_agents == ["uav_0", "uav_1", "uav_2"]
     parallel_api_test(env, num_cycles=200)
+
+
+def test_hostile_inputs_raise_value_or_type_errors_naming_the_argument():
+    env = perpetua.parallel_env(**SHORT)
+    with pytest.raises(perpetua.ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        env.step({"uav_0": 0})
+    aec = perpetua.env(**SHORT)
+    with pytest.raises(gymnasium.error.ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        aec.step(0)
+    with pytest.raises(ValueError, match=r"seed 18446744073709551616 is too large"):
+        env.reset(seed=2**64)
+    with pytest.raises(TypeError, match=r"seed 'one' is not an integer"):
+        env.reset(seed="one")
+    with pytest.raises(TypeError, match=r"options must be a dict"):
+        env.reset(options="starts")
+    with pytest.raises(TypeError, match=r"options\['starts'\] must be a list"):
+        env.reset(options={"starts": 7})
+    with pytest.raises(ValueError, match=r"options\['starts'\]: 18446744073709551616 is out of range"):
+        env.reset(options={"starts": [[2**64, 0, 0], [1, 1, 1]]})
+    observations, infos = env.reset(seed=1)
+    for action in (2**63, 10**100, -(2**63) - 1):
+        with pytest.raises(ValueError, match=rf"uav_0: action {action} is outside the action space Discrete\(6\)"):
+            env.step({"uav_0": action, "uav_1": 0})
+    with pytest.raises(TypeError, match=r"actions must be a dict"):
+        env.step([0, 0])
+    aec.reset(seed=1)
+    with pytest.raises(ValueError, match=rf"{aec.agent_selection}: action {2**63} is outside"):
+        aec.step(2**63)
+
+
+@pytest.mark.parametrize("values", [[float("nan")] * 3, [1.0, float("inf"), 2.0]])
+def test_compare_refuses_values_that_are_not_finite(values):
+    with pytest.raises(ValueError, match=r"sample a: value \d is (NaN|inf); every value must be a finite number"):
+        perpetua.compare(values, [1.0, 2.0, 3.0])

@@ -414,10 +414,14 @@ pub fn run(args: Vec<String>) -> anyhow::Result<()> {
                 _ = waiting_report.tick(), if protocol.waiting_for_goals().is_some() => {
                     let w = protocol.waiting_for_goals();
                     if let Some((t, uav)) = w.filter(|_| w == waited_for) {
-                        ros.log(
-                            LogLevel::Warn,
-                            &format!("lockstep: waiting for UAV {uav}'s next goal at t = {t:.2} s, from its controller"),
-                        );
+                        // Tick 0 waits for every UAV's first goal in any
+                        // pacing; a later tick only in lockstep.
+                        let message = if t == 0.0 {
+                            format!("waiting for UAV {uav}'s first goal, from its controller")
+                        } else {
+                            format!("lockstep: waiting for UAV {uav}'s next goal at t = {t:.2} s, from its controller")
+                        };
+                        ros.log(LogLevel::Warn, &message);
                     }
                     waited_for = w;
                 }

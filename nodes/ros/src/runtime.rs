@@ -129,6 +129,24 @@ impl ParamSpec {
     }
 }
 
+/// What `ros2 param describe` shows of rcl's `use_sim_time`, which every
+/// node has.
+fn use_sim_time_descriptor() -> ros2_client::parameters::ParameterDescriptor {
+    use ros2_client::parameters::{NumericRange, ParameterDescriptor, ParameterType};
+    ParameterDescriptor {
+        name: "use_sim_time".to_owned(),
+        param_type: ParameterType::Bool,
+        description: "Whether the node's ROS time (its log stamps) follows /clock, as in rcl. The \
+                      episode's simulated time does not depend on it: it comes in the stamps of what \
+                      the physics publishes"
+            .to_owned(),
+        additional_constraints: "true or false; a --ros-args value is ignored".to_owned(),
+        read_only: false,
+        dynamic_typing: false,
+        range: NumericRange::NotSpecified,
+    }
+}
+
 /// A value as a user wrote it.
 fn show(value: &ParameterValue) -> String {
     match value {
@@ -213,6 +231,30 @@ pub fn domain_id_from_env() -> anyhow::Result<u16> {
 /// five times this.
 pub const SPDP_PERIOD: std::time::Duration = std::time::Duration::from_millis(1500);
 
+/// The largest message a node takes in fragments, serialized. The graph's
+/// largest (a marker array, a parameter list) are a few kilobytes; a
+/// DATA_FRAG's sample size is the sender's word and sizes the buffer that
+/// reassembles it, so a node keeps at most four of these in reassembly.
+pub const MAX_SAMPLE_SIZE: usize = 4 << 20;
+
+/// Makes a panic on any thread end the process, status 101, after the
+/// panic's message. RustDDS runs each participant's event loop and
+/// discovery on threads of their own: a panic there ended only that
+/// thread, and the node lived on without DDS, which a respawning launch
+/// cannot tell from a node at work.
+pub fn exit_on_panic() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        report(info);
+        let thread = std::thread::current();
+        eprintln!(
+            "perpetua: the panic on thread '{}' ends the process",
+            thread.name().unwrap_or("<unnamed>")
+        );
+        std::process::exit(101);
+    }));
+}
+
 /// A DDS context on the environment's domain, bound to loopback unless
 /// the discovery range is SUBNET.
 pub fn context() -> anyhow::Result<Context> {
@@ -223,7 +265,8 @@ pub fn context() -> anyhow::Result<Context> {
     // (Fast DDS's 20 s). Longer than a pause of a few seconds (SIGSTOP, a
     // loaded machine): a participant dropped by its peers and found again
     // does not get its service requests through in RustDDS 0.15 (issue 12).
-    let builder = DomainParticipantBuilder::new(domain).spdp_period(SPDP_PERIOD);
+    let builder =
+        DomainParticipantBuilder::new(domain).spdp_period(SPDP_PERIOD).max_sample_size(MAX_SAMPLE_SIZE);
     let builder = match DiscoveryRange::from_env()? {
         DiscoveryRange::Localhost => builder.with_only_networks([Ipv4Addr::LOCALHOST]),
         DiscoveryRange::Subnet => builder,
@@ -484,7 +527,8 @@ impl RosNode {
         overrides.extend(args.params.iter().cloned());
         for (k, v) in overrides {
             if k == "use_sim_time" {
-                // Every perpetua node runs on sim time from /clock.
+                // rcl's, not the node's: launch files pass it to every node.
+                // The episode's time is in the physics' stamps either way.
                 continue;
             }
             let Some(declared) = values.get(&k) else {
@@ -536,6 +580,7 @@ impl RosNode {
         for spec in params {
             node.set_parameter_descriptor(spec.descriptor());
         }
+        node.set_parameter_descriptor(use_sim_time_descriptor());
         let spinner = node.spinner().context("starting the spinner")?;
         let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel();
         let spinner = std::thread::Builder::new()
@@ -755,5 +800,43 @@ impl RosNode {
     pub fn log(&self, level: LogLevel, message: &str) {
         ros2_client::rosout!(self.node, level, "{}", message);
         eprintln!("[{level:?}] [{}]: {message}", self.fqn);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// Set in the child this test starts: the child is the process whose
+    /// thread panics.
+    const CHILD: &str = "PERPETUA_EXIT_ON_PANIC_CHILD";
+
+    #[test]
+    fn a_panic_on_any_thread_ends_the_process_with_status_101() {
+        if std::env::var_os(CHILD).is_some() {
+            super::exit_on_panic();
+            let _ = std::thread::Builder::new()
+                .name("RustDDS Participant 0 event loop".into())
+                .spawn(|| panic!("as a DDS thread might"))
+                .unwrap()
+                .join();
+            // Not reached: the hook ended the process. A live process
+            // without the thread would say so.
+            std::process::exit(0);
+        }
+        let exe = std::env::current_exe().unwrap();
+        let out = std::process::Command::new(exe)
+            .args([
+                "--exact",
+                "--nocapture",
+                "runtime::tests::a_panic_on_any_thread_ends_the_process_with_status_101",
+            ])
+            .env(CHILD, "1")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(101), "{stderr}");
+        assert!(
+            stderr.contains("the panic on thread 'RustDDS Participant 0 event loop' ends the process"),
+            "{stderr}"
+        );
     }
 }

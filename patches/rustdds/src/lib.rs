@@ -172,6 +172,8 @@
   clippy::option_map_unit_fn,
 )]
 
+#[doc(hidden)]
+pub mod log_limited; // perpetua: rate-limited warnings about what the wire brought
 mod polling;
 #[macro_use]
 mod serialization_test;

@@ -82,6 +82,7 @@ pub struct DomainParticipantBuilder {
   socket_send_buffer_size: usize,
 
   spdp_period: Option<Duration>, // perpetua: SPDP announcement period (lease: 5 times it)
+  max_sample_size: usize,         // perpetua: the largest sample reassembled from fragments
 
   #[cfg(feature = "security")]
   security_plugins: Option<SecurityPlugins>,
@@ -98,6 +99,7 @@ impl DomainParticipantBuilder {
       socket_receive_buffer_size: Self::DEFAULT_SOCKET_RECEIVE_BUFFER_SIZE,
       socket_send_buffer_size: Self::DEFAULT_SOCKET_SEND_BUFFER_SIZE,
       spdp_period: None,
+      max_sample_size: crate::rtps::fragment_assembler::ReassemblyLimits::DEFAULT_MAX_SAMPLE_SIZE,
       #[cfg(feature = "security")]
       security_plugins: None,
       #[cfg(feature = "security")]
@@ -135,6 +137,16 @@ impl DomainParticipantBuilder {
   /// perpetua: how often the participant announces itself (SPDP); the
   /// lease it announces is five times this, so that peers drop it this soon
   /// after it died without a word (SIGKILL). Default: 10 s (a 50 s lease).
+  /// perpetua: the largest sample, in serialized bytes, this participant
+  /// reassembles from DATA_FRAGs (64 MiB unless set). A DATA_FRAG's
+  /// sampleSize is the sender's word and sizes the reassembly buffer; the
+  /// buffers of one writer may hold twice this, those of all the
+  /// participant's readers four times.
+  pub fn max_sample_size(mut self, bytes: usize) -> Self {
+    self.max_sample_size = bytes;
+    self
+  }
+
   pub fn spdp_period(mut self, period: Duration) -> Self {
     self.spdp_period = Some(period);
     self
@@ -353,6 +365,7 @@ impl DomainParticipantBuilder {
       security_plugins_handle.clone(),
       self.socket_receive_buffer_size,
       self.socket_send_buffer_size,
+      self.max_sample_size,
       self.only_networks,
       self.same_host_loopback,
       dp_waker,
@@ -996,6 +1009,7 @@ impl DomainParticipantDisc {
     security_plugins_handle: Option<SecurityPluginsHandle>,
     socket_receive_buffer_size: usize,
     socket_send_buffer_size: usize,
+    max_sample_size: usize,
     only_networks: Option<Vec<IpAddr>>,
     same_host_loopback: bool,
     dp_waker: LoopWaker,
@@ -1013,6 +1027,7 @@ impl DomainParticipantDisc {
       security_plugins_handle,
       socket_receive_buffer_size,
       socket_send_buffer_size,
+      max_sample_size,
       only_networks,
       same_host_loopback,
       dp_waker,
@@ -1264,6 +1279,7 @@ impl DomainParticipantInner {
     security_plugins_handle: Option<SecurityPluginsHandle>,
     socket_receive_buffer_size: usize,
     socket_send_buffer_size: usize,
+    max_sample_size: usize,
     only_networks: Option<Vec<IpAddr>>,
     same_host_loopback: bool,
     dp_waker: LoopWaker,
@@ -1446,7 +1462,8 @@ impl DomainParticipantInner {
           writer_ready_rx,
           dp_waker,
         ) {
-          Ok(dp_event_loop) => {
+          Ok(mut dp_event_loop) => {
+            dp_event_loop.set_max_sample_size(max_sample_size);
             let _ = ev_ready_tx.send(Ok(()));
             dp_event_loop.event_loop();
           }

@@ -38,6 +38,7 @@ use crate::{
     constant::*,
     message_receiver::MessageReceiver,
     outbound::SocketId,
+    fragment_assembler::ReassemblyLimits,
     reader::{Reader, ReaderIngredients},
     rtps_reader_proxy::RtpsReaderProxy,
     rtps_writer_proxy::RtpsWriterProxy,
@@ -106,6 +107,8 @@ pub struct DPEventLoop {
 
   writers: HashMap<EntityId, Writer>,
   udp_sender: Rc<UDPSender>,
+  // perpetua: the reassembly budget all this participant's readers share.
+  reassembly_limits: Rc<ReassemblyLimits>,
 
   // nonblocking-transmit: per-socket round-robin of writers that have bulk DATA
   // to send but hit WouldBlock. Served on write readiness, control first.
@@ -229,6 +232,7 @@ impl DPEventLoop {
       discovery_db,
       udp_listeners,
       udp_sender: Rc::new(udp_sender),
+      reassembly_limits: Rc::default(),
       message_receiver: MessageReceiver::new(
         participant_guid_prefix,
         acknack_sender,
@@ -1062,6 +1066,12 @@ impl DPEventLoop {
     }
   }
 
+  /// perpetua: fragments of samples larger than this are not reassembled
+  /// (`DomainParticipantBuilder::max_sample_size`); set before any reader.
+  pub(crate) fn set_max_sample_size(&mut self, max_sample_size: usize) {
+    self.reassembly_limits = Rc::new(ReassemblyLimits::new(max_sample_size));
+  }
+
   fn add_local_reader(&mut self, reader_ing: ReaderIngredients) {
     // The reader schedules its timeouts on the loop's shared timer (already
     // registered in `new()`), so there is no per-reader timer to register.
@@ -1071,6 +1081,7 @@ impl DPEventLoop {
       self.shared_timer.clone(),
       self.participant_status_sender.clone(),
     );
+    new_reader.set_reassembly_limits(Rc::clone(&self.reassembly_limits));
 
     // Reader commands share the poll waker. The ready queue records the entity
     // id, so there is nothing to register under the reader token.

@@ -1,6 +1,8 @@
 use std::{
+  cell::Cell,
   collections::{btree_map::Entry, BTreeMap},
   fmt, iter,
+  rc::Rc,
 };
 
 use bit_vec::BitVec;
@@ -22,8 +24,52 @@ use crate::{
   },
 };
 
+// perpetua: how much memory reassembly may take. Every size here is the
+// sender's word (a DATA_FRAG's sampleSize sized the buffer, 0xffffffff
+// allocated 4 GiB and aborted the process), so a sample larger than
+// `max_sample_size` is not reassembled, and the buffers of one writer, and of
+// all the participant's readers together, stay within budgets: a fragment that
+// would need more is dropped (a reliable writer sends it again).
+#[derive(Debug)]
+pub(crate) struct ReassemblyLimits {
+  max_sample_size: usize,
+  per_writer: usize,
+  per_participant: usize,
+  in_use: Cell<usize>,
+}
+
+impl ReassemblyLimits {
+  /// The largest sample RustDDS reassembles unless told otherwise.
+  pub const DEFAULT_MAX_SAMPLE_SIZE: usize = 64 * 1024 * 1024;
+
+  /// Limits for samples of at most `max_sample_size` bytes: one writer may
+  /// have two such samples in reassembly, the participant's readers four.
+  pub fn new(max_sample_size: usize) -> Self {
+    Self {
+      max_sample_size,
+      per_writer: max_sample_size.saturating_mul(2),
+      per_participant: max_sample_size.saturating_mul(4),
+      in_use: Cell::new(0),
+    }
+  }
+
+  #[cfg(test)]
+  pub fn in_use(&self) -> usize {
+    self.in_use.get()
+  }
+}
+
+impl Default for ReassemblyLimits {
+  fn default() -> Self {
+    Self::new(Self::DEFAULT_MAX_SAMPLE_SIZE)
+  }
+}
+
 // This is for the assembly of a single object
 struct AssemblyBuffer {
+  // perpetua: the budget this buffer's bytes are counted in, until it drops.
+  limits: Rc<ReassemblyLimits>,
+  counted: usize,
   buffer_bytes: BytesMut,
   fragment_count: usize,
   received_bitmap: BitVec,
@@ -35,28 +81,65 @@ struct AssemblyBuffer {
 }
 
 impl AssemblyBuffer {
-  pub fn new(datafrag: &DataFrag) -> Option<Self> {
+  /// A buffer for the sample `datafrag` is a fragment of, if its sizes are
+  /// sane and `writer_in_use` (the writer's buffers' bytes) leaves room.
+  pub fn new(
+    datafrag: &DataFrag,
+    limits: &Rc<ReassemblyLimits>,
+    writer_in_use: usize,
+  ) -> Option<Self> {
     let data_size: usize = datafrag.data_size.try_into().ok()?;
     let fragment_size: u16 = datafrag.fragment_size;
     debug!("new AssemblyBuffer data_size={data_size} frag_size={fragment_size}");
 
     if fragment_size == 0 || fragment_size as usize > data_size {
-      error!("Cannot create AssemblyBuffer: fragment_size={fragment_size} data_size={data_size}");
+      crate::warn_limited!(
+        "Cannot create AssemblyBuffer: fragment_size={fragment_size} data_size={data_size}"
+      );
       return None;
     }
-
-    let mut buffer_bytes = BytesMut::with_capacity(data_size);
-    buffer_bytes.resize(data_size, 0);
+    if data_size > limits.max_sample_size {
+      crate::warn_limited!(
+        "Dropping DATA_FRAG {:?} of writer {:?}: its sample of {data_size} bytes is larger than \
+         the {} bytes allowed",
+        datafrag.writer_sn,
+        datafrag.writer_id,
+        limits.max_sample_size
+      );
+      return None;
+    }
+    let participant_in_use = limits.in_use.get();
+    if writer_in_use + data_size > limits.per_writer
+      || participant_in_use + data_size > limits.per_participant
+    {
+      crate::warn_limited!(
+        "Dropping DATA_FRAG {:?} of writer {:?}: reassembling its {data_size} bytes would pass \
+         the budget ({writer_in_use} of {} bytes in use for the writer, {participant_in_use} of \
+         {} for the participant)",
+        datafrag.writer_sn,
+        datafrag.writer_id,
+        limits.per_writer,
+        limits.per_participant
+      );
+      return None;
+    }
 
     let fragment_count = usize::from(datafrag.total_number_of_fragments());
     if fragment_count == 0 {
-      error!("Cannot create AssemblyBuffer: zero fragment count");
+      crate::warn_limited!("Cannot create AssemblyBuffer: zero fragment count");
       return None;
     }
+
+    // Zeroed by the allocator: the pages of a large buffer take memory only
+    // as fragments are written into them.
+    let buffer_bytes = BytesMut::zeroed(data_size);
+    limits.in_use.set(participant_in_use + data_size);
 
     let now = Timestamp::now();
 
     Some(Self {
+      limits: Rc::clone(limits),
+      counted: data_size,
       buffer_bytes,
       fragment_count,
       received_bitmap: BitVec::from_elem(fragment_count, false),
@@ -174,6 +257,20 @@ impl AssemblyBuffer {
   }
 }
 
+impl AssemblyBuffer {
+  /// The assembled bytes, given back to the budget.
+  fn take_bytes(mut self) -> BytesMut {
+    std::mem::take(&mut self.buffer_bytes)
+  }
+}
+
+impl Drop for AssemblyBuffer {
+  fn drop(&mut self) {
+    let in_use = self.limits.in_use.get();
+    self.limits.in_use.set(in_use.saturating_sub(self.counted));
+  }
+}
+
 // Upper bound on the number of concurrent (incomplete) reassembly buffers kept
 // per writer. Fragments belonging to one sample normally arrive back-to-back,
 // so only a handful of samples are ever mid-reassembly at once; this cap is far
@@ -190,6 +287,7 @@ const MAX_ASSEMBLY_BUFFERS: usize = 128;
 pub(crate) struct FragmentAssembler {
   fragment_size: u16, // number of bytes per fragment. Each writer must select one constant value.
   assembly_buffers: BTreeMap<SequenceNumber, AssemblyBuffer>,
+  limits: Rc<ReassemblyLimits>,
   // Whether the owning reader is Reliable. This decides which buffer to drop
   // when `MAX_ASSEMBLY_BUFFERS` is exceeded (see `new_datafrag`).
   reliable: bool,
@@ -204,11 +302,12 @@ impl fmt::Debug for FragmentAssembler {
 }
 
 impl FragmentAssembler {
-  pub fn new(fragment_size: u16, reliable: bool) -> Self {
+  pub fn new(fragment_size: u16, reliable: bool, limits: Rc<ReassemblyLimits>) -> Self {
     debug!("new FragmentAssembler. frag_size = {fragment_size} reliable = {reliable}");
     Self {
       fragment_size,
       assembly_buffers: BTreeMap::new(),
+      limits,
       reliable,
     }
   }
@@ -223,10 +322,10 @@ impl FragmentAssembler {
     let frag_size = self.fragment_size;
 
     let sn = datafrag.writer_sn;
+    let writer_in_use = self.assembly_buffers.values().map(|b| b.counted).sum();
     match self.assembly_buffers.entry(sn) {
       Entry::Vacant(v) => {
-        let Some(buf) = AssemblyBuffer::new(datafrag) else {
-          error!("new_datafrag: failed to create AssemblyBuffer for {sn:?}");
+        let Some(buf) = AssemblyBuffer::new(datafrag, &self.limits, writer_in_use) else {
           return None;
         };
         v.insert(buf);
@@ -249,7 +348,7 @@ impl FragmentAssembler {
       if let Some(assembly_buffer) = self.assembly_buffers.remove(&writer_sn) {
         // Return what we have assembled.
         let serialized_data_or_key =
-          SerializedPayload::from_bytes(&assembly_buffer.buffer_bytes.freeze()).map_or_else(
+          SerializedPayload::from_bytes(&assembly_buffer.take_bytes().freeze()).map_or_else(
             |e| {
               error!("Deserializing SerializedPayload from DATAFRAG: {:?}", e);
               None
@@ -369,7 +468,7 @@ mod tests {
 
     // First submessage packs fragments 1 and 2 (K = 2, 2048 payload bytes).
     let first = datafrag(1, 2, frag_size, data_size, whole[0..2048].to_vec());
-    let mut ab = AssemblyBuffer::new(&first).expect("valid first fragment");
+    let mut ab = AssemblyBuffer::new(&first, &Default::default(), 0).expect("valid first fragment");
     assert!(!ab.is_complete());
     ab.insert_frags(&first, frag_size);
     assert!(!ab.is_complete(), "still missing the tail fragment");
@@ -393,7 +492,7 @@ mod tests {
     let whole: Vec<u8> = (0..data_size as usize).map(|i| (i % 97) as u8).collect();
 
     let all = datafrag(1, 3, frag_size, data_size, whole.clone());
-    let mut ab = AssemblyBuffer::new(&all).expect("valid fragment set");
+    let mut ab = AssemblyBuffer::new(&all, &Default::default(), 0).expect("valid fragment set");
     ab.insert_frags(&all, frag_size);
     assert!(ab.is_complete());
     assert_eq!(&ab.buffer_bytes[..], &whole[..]);
@@ -406,7 +505,7 @@ mod tests {
     let frag_size = 256u16;
     let data_size = 512u32; // 2 fragments total
     let bad = datafrag(2, 2, frag_size, data_size, vec![0u8; 256]);
-    let mut ab = AssemblyBuffer::new(&bad).expect("buffer for valid data_size");
+    let mut ab = AssemblyBuffer::new(&bad, &Default::default(), 0).expect("buffer for valid data_size");
     assert!(!ab.insert_frags(&bad, frag_size));
     assert!(!ab.is_complete());
   }
@@ -421,9 +520,54 @@ mod tests {
     let frag_size = 256u16;
     let data_size = 512u32;
     let bad = datafrag(2, 2, frag_size, data_size, vec![0u8; 256]);
-    let mut fa = FragmentAssembler::new(frag_size, true);
+    let mut fa = FragmentAssembler::new(frag_size, true, Default::default());
     assert!(fa
       .new_datafrag(&bad, BitFlags::<DATAFRAG_Flags>::empty())
       .is_none());
+  }
+
+  // perpetua: a sampleSize above the limit, or past the budgets, allocates
+  // nothing; the budget is given back as buffers go.
+  #[test]
+  fn reassembly_is_bounded_by_the_sample_size_and_the_budgets() {
+    use std::rc::Rc;
+
+    use super::{FragmentAssembler, ReassemblyLimits};
+    use crate::{
+      messages::submessages::submessages::DATAFRAG_Flags,
+      structure::sequence_number::SequenceNumber,
+    };
+
+    let limits = Rc::new(ReassemblyLimits::new(4096));
+    let huge = datafrag(1, 1, 1024, u32::MAX, vec![0u8; 1024]);
+    assert!(super::AssemblyBuffer::new(&huge, &limits, 0).is_none());
+    assert_eq!(limits.in_use(), 0);
+
+    // Two writers' assemblers share the participant's budget of 4 x 4096.
+    let mut a = FragmentAssembler::new(1024, true, limits.clone());
+    let mut b = FragmentAssembler::new(1024, true, limits.clone());
+    let flags = enumflags2::BitFlags::<DATAFRAG_Flags>::empty();
+    let mut frag = |sn: i64| {
+      let mut f = datafrag(1, 1, 1024, 4096, vec![0u8; 1024]);
+      f.writer_sn = SequenceNumber::new(sn);
+      f
+    };
+    for sn in 1..=3 {
+      assert!(a.new_datafrag(&frag(sn), flags).is_none());
+    }
+    // The writer's budget (2 x 4096) holds two incomplete samples.
+    assert_eq!(limits.in_use(), 2 * 4096);
+    assert!(!a.is_partially_received(SequenceNumber::new(3)));
+    for sn in 1..=3 {
+      assert!(b.new_datafrag(&frag(sn), flags).is_none());
+    }
+    assert_eq!(limits.in_use(), 4 * 4096);
+    let mut c = FragmentAssembler::new(1024, true, limits.clone());
+    assert!(c.new_datafrag(&frag(1), flags).is_none());
+    assert!(!c.is_partially_received(SequenceNumber::new(1)), "past the participant's budget");
+    drop(a);
+    assert_eq!(limits.in_use(), 2 * 4096);
+    assert!(c.new_datafrag(&frag(1), flags).is_none());
+    assert!(c.is_partially_received(SequenceNumber::new(1)));
   }
 }

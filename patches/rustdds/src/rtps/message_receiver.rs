@@ -246,7 +246,7 @@ impl MessageReceiver {
         info!("Received RTPS PING. Do not know how to respond.");
         debug!("Data was {:?}", msg_bytes);
       } else {
-        warn!("Message is shorter than RTPS header. Cannot deserialize.");
+        crate::warn_limited!("Message is shorter than RTPS header. Cannot deserialize.");
         debug!("Data was {:?}", msg_bytes);
       }
       return;
@@ -264,7 +264,7 @@ impl MessageReceiver {
         info!("Received message with RTPX header. Ignoring.");
         return;
       } else {
-        warn!("Received message with unknown start of header {magic:x?}. Ignoring.");
+        crate::warn_limited!("Received message with unknown start of header {magic:x?}. Ignoring.");
         return;
       }
     }
@@ -274,7 +274,7 @@ impl MessageReceiver {
     let rtps_message = match Message::read_from_buffer(msg_bytes) {
       Ok(m) => m,
       Err(speedy_err) => {
-        warn!("RTPS deserialize error {speedy_err:?}");
+        crate::warn_limited!("RTPS deserialize error {speedy_err:?}");
         debug!("Data was {msg_bytes:?}");
         return;
       }
@@ -925,7 +925,7 @@ impl MessageReceiver {
         );
         match decode_result {
           Err(e) => {
-            error!("Submessage decoding failed: {e:?}");
+            crate::warn_limited!("Submessage decoding failed: {e:?}");
           }
           Ok(DecodeOutcome::Success(DecodedSubmessage::Writer(
             decoded_writer_submessage,

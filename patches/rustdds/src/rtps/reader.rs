@@ -42,7 +42,8 @@ use crate::{
   network::udp_sender::UDPSender,
   polling::{ReadySender, SharedTimer, WakeReceiver},
   rtps::{
-    fragment_assembler::FragmentAssembler, message_receiver::MessageReceiverState,
+    fragment_assembler::{FragmentAssembler, ReassemblyLimits},
+    message_receiver::MessageReceiverState,
     rtps_writer_proxy::RtpsWriterProxy, timed_event::DpTimerEvent, Message,
   },
   structure::{
@@ -134,6 +135,8 @@ pub(crate) struct Reader {
   received_heartbeat_count: i32,
 
   fragment_assemblers: BTreeMap<GUID, FragmentAssembler>,
+  // perpetua: the participant's reassembly budget (fragment_assembler.rs).
+  reassembly_limits: Rc<ReassemblyLimits>,
   last_fragment_garbage_collect: Timestamp,
   matched_writers: BTreeMap<GUID, RtpsWriterProxy>,
   writer_match_count_total: i32, // total count, never decreases
@@ -201,6 +204,7 @@ impl Reader {
       heartbeat_suppression_duration: StdDuration::new(0, 0),
       received_heartbeat_count: 0,
       fragment_assemblers: BTreeMap::new(),
+      reassembly_limits: Rc::default(),
       last_fragment_garbage_collect: Timestamp::now(),
       matched_writers: BTreeMap::new(),
       writer_match_count_total: 0,
@@ -633,6 +637,20 @@ impl Reader {
       write_options_b = write_options_b.related_sample_identity(related_sample_identity);
     }
 
+    // perpetua: a stateful reader takes fragments of user data only from
+    // the writers it matched, as it does DATA (handle_data_msg); the release
+    // reassembled fragments from anyone.
+    if !self.like_stateless
+      && writer_guid.entity_id.entity_kind.is_user_defined()
+      && !self.matched_writers.contains_key(&writer_guid)
+    {
+      crate::warn_limited!(
+        "Dropping DATA_FRAG from {writer_guid:?}, a writer not matched. topic={:?}",
+        self.topic_name
+      );
+      return;
+    }
+
     // Feed to fragment assembler ...
     let writer_seq_num = datafrag.writer_sn; // for borrow checker
     let completed_dds_data = self
@@ -655,16 +673,22 @@ impl Reader {
     }
   }
 
+  /// perpetua: the participant's reassembly budget, shared by its readers.
+  pub(crate) fn set_reassembly_limits(&mut self, limits: Rc<ReassemblyLimits>) {
+    self.reassembly_limits = limits;
+  }
+
   fn fragment_assembler_mutable(
     &mut self,
     writer_guid: GUID,
     frag_size: u16,
   ) -> &mut FragmentAssembler {
     let reliable = self.reliability != policy::Reliability::BestEffort;
+    let limits = &self.reassembly_limits;
     self
       .fragment_assemblers
       .entry(writer_guid)
-      .or_insert_with(|| FragmentAssembler::new(frag_size, reliable))
+      .or_insert_with(|| FragmentAssembler::new(frag_size, reliable, Rc::clone(limits)))
   }
 
   fn garbage_collect_fragments(&mut self) {
@@ -907,12 +931,20 @@ impl Reader {
       );
       return false;
     }
-    // sanity check
-    if heartbeat.first_sn < SequenceNumber::default() {
-      warn!(
-        "Writer {:?} advertised SequenceNumbers from {:?} to {:?}!",
-        writer_guid, heartbeat.first_sn, heartbeat.last_sn
+    // perpetua: a HEARTBEAT that RTPS 2.5, 8.3.8.6.3 calls invalid is dropped
+    // (firstSN > 0, lastSN >= 0, lastSN >= firstSN - 1); the release warned
+    // and went on with it.
+    if heartbeat.first_sn <= SequenceNumber::zero()
+      || heartbeat.last_sn < SequenceNumber::zero()
+      || heartbeat.last_sn < heartbeat.first_sn - SequenceNumber::new(1)
+    {
+      crate::warn_limited!(
+        "Dropping an invalid HEARTBEAT from {:?}: SequenceNumbers {:?} to {:?}",
+        writer_guid,
+        heartbeat.first_sn,
+        heartbeat.last_sn
       );
+      return false;
     }
 
     self
@@ -965,7 +997,7 @@ impl Reader {
                 &missing_seqnums
                   .iter()
                   .copied()
-                  .take_while(|sn| sn < &(first_missing + SequenceNumber::new(256)))
+                  .take_while(|sn| i64::from(*sn) - i64::from(first_missing) < 256)
                   .filter(|sn| {
                     if this.is_frag_partially_received(writer_guid, *sn) {
                       partially_received.push(*sn);

@@ -551,13 +551,24 @@ impl RtpsReaderProxy {
 
   // Fragment handling
 
-  pub fn mark_frags_requested(&mut self, seq_num: SequenceNumber, frag_nums: &FragmentNumberSet) {
+  /// Marks the fragments of `frag_nums` requested; only those numbered 1 to
+  /// `fragment_count` (the sample's), the others are not the sample's.
+  pub fn mark_frags_requested(
+    &mut self,
+    seq_num: SequenceNumber,
+    frag_nums: &FragmentNumberSet,
+    fragment_count: u32,
+  ) {
+    let valid = FragmentNumber::new(1)..=FragmentNumber::new(fragment_count);
+    if !frag_nums.iter().any(|f| valid.contains(&f)) {
+      return;
+    }
     let req_set = self
       .frags_requested
       .entry(seq_num)
       .or_insert_with(|| BitVec::with_capacity(64)); // default capacity out of hat
 
-    for f in frag_nums.iter() {
+    for f in frag_nums.iter().filter(|f| valid.contains(f)) {
       // -1 because FragmentNumbers start at 1
       let idx = usize::from(f) - 1;
       // The bit vector must be long enough to address `idx`. Grow it (filling
@@ -576,7 +587,11 @@ impl RtpsReaderProxy {
     let mut frag_map_emptied = false;
     if let Some(frag_map) = self.frags_requested.get_mut(&seq_num) {
       // -1 because FragmentNumbers start at 1
-      frag_map.set(usize::from(*frag_num) - 1, false);
+      if let Some(idx) = usize::from(*frag_num).checked_sub(1) {
+        if idx < frag_map.len() {
+          frag_map.set(idx, false);
+        }
+      }
       frag_map_emptied = frag_map.none();
     }
     if frag_map_emptied {

@@ -15,6 +15,10 @@ use crate::{
   },
 };
 
+// The most sequence numbers one ACKNACK can request (RTPS 2.5, 9.4.2.6: a
+// SequenceNumberSet spans at most 256).
+const ACKNACK_WINDOW: i64 = 256;
+
 #[derive(Debug)] // these are not cloneable, because contained data may be large
 pub(crate) struct RtpsWriterProxy {
   /// Identifies the remote matched Writer
@@ -145,7 +149,9 @@ impl RtpsWriterProxy {
     // Need to verify first <= last, or BTreeMap::range will crash
     if hb_first_sn > hb_last_sn {
       if hb_first_sn > hb_last_sn + SequenceNumber::from(1) {
-        warn!("Negative range of missing_seqnums first={hb_first_sn:?} last={hb_last_sn:?}");
+        crate::warn_limited!(
+          "Negative range of missing_seqnums first={hb_first_sn:?} last={hb_last_sn:?}"
+        );
       } else {
         // first == last+1
         // This is normal. See RTPS 2.5 Spec Section "8.3.8.6.3 Validity"
@@ -174,8 +180,18 @@ impl RtpsWriterProxy {
     let mut known_iter = known.iter();
     let mut known_head = known_iter.next();
 
-    // Iterate over all SequenceNumbers (indices) in the advertised range.
+    // Iterate over the SequenceNumbers (indices) in the advertised range.
+    // perpetua: only as far as an ACKNACK can ask for, 256 numbers from the
+    // first missing one (RTPS 2.5, 9.4.2.6). A HEARTBEAT's lastSN is the
+    // writer's word, and the whole range was collected here: lastSN 2^62
+    // allocated gigabytes and aborted the process.
+    let mut window_end = None;
     for s in relevant_interval {
+      if let Some(end) = window_end {
+        if s >= end {
+          break;
+        }
+      }
       match known_head {
         None => missing_seqnums.push(s), // no known changes left => s is missing
         Some(known_sn) => {
@@ -188,6 +204,11 @@ impl RtpsWriterProxy {
             // but it is not yet this index s => s is missing
             missing_seqnums.push(s);
           }
+        }
+      }
+      if window_end.is_none() {
+        if let Some(&first) = missing_seqnums.first() {
+          window_end = Some(SequenceNumber::new(i64::from(first).saturating_add(ACKNACK_WINDOW)));
         }
       }
     }
@@ -247,7 +268,7 @@ impl RtpsWriterProxy {
   ) {
     // check sanity
     if remove_from > remove_until_before {
-      error!(
+      crate::warn_limited!(
         "irrelevant_changes_range: negative range: remove_from={remove_from:?} \
          remove_until_before={remove_until_before:?}"
       );
@@ -280,8 +301,22 @@ impl RtpsWriterProxy {
         "ack_base increased to {:?} by irrelevant_changes_range {:?} to {:?}. writer={:?}",
         self.ack_base, remove_from, remove_until_before, self.remote_writer_guid
       );
+    } else if i64::from(remove_until_before - remove_from) > MAX_TRACKED_CHANGES_PER_WRITER as i64 {
+      // perpetua: a range longer than the map may hold ends as the map's cap
+      // would leave it (the changes still missing below it given up as lost),
+      // without a map entry for each number: a GAP's range is the writer's
+      // word, and one with gapList.base 2^40 past the last number inserted 2^40
+      // entries (1 GiB in 6 s, the event loop stuck).
+      crate::warn_limited!(
+        "irrelevant_changes_range: {remove_from:?} to {remove_until_before:?} from {:?} is longer \
+         than the {MAX_TRACKED_CHANGES_PER_WRITER} changes tracked; the changes missing below it \
+         are given up",
+        self.remote_writer_guid
+      );
+      self.changes = self.changes.split_off(&remove_until_before);
+      self.ack_base = remove_until_before;
+      self.advance_ack_base();
     } else {
-      // TODO: This potentially generates a very large BTreeMap
       for na in
         SequenceNumber::range_inclusive(remove_from, remove_until_before - SequenceNumber::new(1))
       {
@@ -452,5 +487,38 @@ mod bounded_map_tests {
       MAX_TRACKED_CHANGES_PER_WRITER,
       wp.tracked_changes_count()
     );
+  }
+
+  // perpetua: a HEARTBEAT's lastSN is the writer's word; what is missing is
+  // reported as far as one ACKNACK can ask (256 numbers), in time and memory
+  // that do not depend on it.
+  #[test]
+  fn missing_seqnums_of_a_huge_heartbeat_range_are_one_acknack_window() {
+    let mut wp = test_proxy();
+    wp.received_changes_add(SequenceNumber::new(1), Timestamp::INVALID);
+    wp.received_changes_add(SequenceNumber::new(3), Timestamp::INVALID);
+    let missing = wp.missing_seqnums(SequenceNumber::new(1), SequenceNumber::new(1 << 62));
+    assert_eq!(missing.len(), 255, "2 and 4..=257, less 3 which is received");
+    assert_eq!(missing[0], SequenceNumber::new(2));
+    assert_eq!(*missing.last().unwrap(), SequenceNumber::new(257));
+    // Near the end of the number space, the window does not overflow.
+    let missing = wp.missing_seqnums(SequenceNumber::new(i64::MAX - 10), SequenceNumber::new(i64::MAX));
+    assert_eq!(missing.len(), 10, "the window saturates at the largest number");
+  }
+
+  // perpetua: a GAP whose range is longer than the map may hold moves
+  // ack_base past it at once instead of inserting an entry for each number.
+  #[test]
+  fn a_huge_gap_range_moves_ack_base_without_an_entry_per_number() {
+    let mut wp = test_proxy();
+    wp.received_changes_add(SequenceNumber::new(1), Timestamp::INVALID);
+    let far = SequenceNumber::new(1 << 40);
+    wp.irrelevant_changes_range(SequenceNumber::new(5), far);
+    assert_eq!(wp.all_ackable_before(), far);
+    assert!(wp.tracked_changes_count() <= 1);
+    // A short GAP above ack_base is tracked number by number, as before.
+    wp.irrelevant_changes_range(far + SequenceNumber::new(2), far + SequenceNumber::new(4));
+    assert_eq!(wp.all_ackable_before(), far);
+    assert_eq!(wp.tracked_changes_count(), 2);
   }
 }

@@ -1324,8 +1324,35 @@ impl Writer {
           return;
         }
         reader_proxy.last_nackfrag_count = Some(nackfrag.count);
-        reader_proxy.mark_frags_requested(nackfrag.writer_sn, &nackfrag.fragment_number_state);
-        self.schedule_repair_frags(reader_guid, self.nackfrag_response_delay);
+        // perpetua: a NACK_FRAG may ask only for fragments of a sample this
+        // writer holds, numbered 1 to the sample's fragment count. The
+        // release sized a bit vector by the largest number asked for and
+        // took 0 - 1 for fragment 0: a 72-byte NACK_FRAG with base
+        // 0xfffffff0 grew a four-billion-bit vector, one for fragment 0
+        // panicked the event loop.
+        let fragment_count = self
+          .send_buffer
+          .get_by_sn(nackfrag.writer_sn)
+          .map(|change| self.num_frags_and_frag_size(change.data_value.payload_size()).0);
+        let Some(reader_proxy) = self.lookup_reader_proxy_mut(reader_guid) else {
+          return;
+        };
+        match fragment_count {
+          Some(count) if count >= 1 => {
+            reader_proxy.mark_frags_requested(
+              nackfrag.writer_sn,
+              &nackfrag.fragment_number_state,
+              count,
+            );
+            self.schedule_repair_frags(reader_guid, self.nackfrag_response_delay);
+          }
+          _ => crate::warn_limited!(
+            "Ignoring NACK_FRAG from {reader_guid:?} for {:?}: not a fragmented sample this writer \
+             holds. topic={:?}",
+            nackfrag.writer_sn,
+            self.my_topic_name
+          ),
+        }
       }
     }
 

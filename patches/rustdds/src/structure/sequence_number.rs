@@ -124,7 +124,14 @@ impl Iterator for SequenceNumberRange {
       None
     } else {
       let b = self.begin;
-      self.begin = b + SequenceNumber::new(1);
+      // perpetua: a range that ends at the largest number ends there; the
+      // release's b + 1 overflowed, which in a release build wrapped round
+      // to the smallest and iterated 2^64 times (a HEARTBEAT's lastSN is
+      // the sender's word).
+      match i64::from(b).checked_add(1) {
+        Some(next) => self.begin = SequenceNumber::new(next),
+        None => self.end = SequenceNumber::new(i64::MAX - 1),
+      }
       Some(b)
     }
   }
@@ -280,7 +287,11 @@ impl Iterator for FragmentNumberRange {
       None
     } else {
       let b = self.begin;
-      self.begin = b + FragmentNumber::new(1);
+      // perpetua: as SequenceNumberRange, no overflow at the largest number.
+      match u32::from(b).checked_add(1) {
+        Some(next) => self.begin = FragmentNumber::new(next),
+        None => self.end = FragmentNumber::new(u32::MAX - 1),
+      }
       Some(b)
     }
   }
