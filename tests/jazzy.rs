@@ -266,8 +266,12 @@ fn ros2_service_call_add_model_and_delete_model_with_bad_requests() {
     assert!(!answer(6).0 && answer(6).1.contains("no bubble named ''"), "{:?}", answer(6));
 }
 
+/// Two tests share domain 3: one at a time.
+static DOMAIN_3: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn ros2_action_send_goal_with_feedback_result_cancel_and_rejection() {
+    let _turn = DOMAIN_3.lock().unwrap_or_else(|e| e.into_inner());
     let domain = domain(3);
     let _nodes = one_uav(domain);
     let got = rclpy(domain, "action", 30, "/uav_0/move");
@@ -457,4 +461,46 @@ fn a_users_rclpy_controller_flies_uav_1_beside_uav_controller_0() {
     let mut decisions = Vec::new();
     drain(&telemetry, &mut decisions);
     assert!(decisions.len() >= 10, "uav_controller 0 decided {} times beside it", decisions.len());
+}
+
+/// How many fresh clients `a_fresh_rclpy_clients_first_call_is_answered_at_once`
+/// runs: 25, or PERPETUA_FIRST_CALL_CLIENTS (BENCHMARKS.md runs 50).
+fn first_call_clients() -> usize {
+    std::env::var("PERPETUA_FIRST_CALL_CLIENTS").ok().and_then(|n| n.parse().ok()).unwrap_or(25)
+}
+
+#[test]
+fn a_fresh_rclpy_clients_first_call_is_answered_at_once() {
+    // A fresh client's request could reach the action server before the
+    // server matched the client's request writer; it was dropped and came
+    // again only with Fast DDS's periodic HEARTBEAT, 3 s later (2 of 40
+    // clients beside a running episode; patches/rustdds, the preemptive
+    // ACKNACK). Each client is a process of its own, as each `ros2 service
+    // call` is.
+    let _turn = DOMAIN_3.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = domain(3);
+    let _launch = start(domain, &["launch", "--rtf", "1", "--duration", "300", "--no-record"]);
+    let mut seconds: Vec<f64> = (0..first_call_clients())
+        .map(|_| {
+            let got = rclpy(domain, "first_call", 30, "");
+            let s = got["seconds"].as_f64().unwrap_or_else(|| panic!("no first call: {got}"));
+            assert!(
+                got["response"]["status_message"].as_str().is_some_and(|m| m.contains("no bubble named")),
+                "{got}"
+            );
+            s
+        })
+        .collect();
+    seconds.sort_by(f64::total_cmp);
+    let at = |q: f64| seconds[((seconds.len() - 1) as f64 * q).round() as usize];
+    eprintln!(
+        "first calls of {} fresh rclpy clients: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+        seconds.len(),
+        at(0.5) * 1e3,
+        at(0.99) * 1e3,
+        at(1.0) * 1e3
+    );
+    // The stall was Fast DDS's heartbeat period (3 s); an answer is a
+    // round trip on loopback, milliseconds even on a loaded machine.
+    assert!(at(1.0) < 1.0, "a first call took {:.3} s: {seconds:?}", at(1.0));
 }

@@ -152,6 +152,23 @@ def services(node, seconds, _):
     return {"calls": calls}
 
 
+def first_call(node, seconds, _):
+    """A fresh client's first call: /delete_model of no bubble, timed from
+    the call (the service already discovered) to its reply."""
+    import time
+
+    from perpetua_msgs.srv import DeleteModel
+
+    client = node.create_client(DeleteModel, "/delete_model")
+    if not client.wait_for_service(timeout_sec=seconds):
+        return {"error": "/delete_model not available"}
+    request = DeleteModel.Request()
+    request.name = "no_such_bubble"
+    start = time.monotonic()
+    response = call(node, client, request, seconds)
+    return {"seconds": time.monotonic() - start, "response": response}
+
+
 def action(node, seconds, name):
     """ros2 action send_goal --feedback /uav_0/move: a move with feedback
     and result, a goal canceled while it runs, a goal rejected."""
@@ -277,7 +294,8 @@ def large(node, seconds, size):
 
 
 MODES = {"graph": graph, "echo": echo, "services": services, "action": action, "params": params,
-         "sim_time": sim_time, "clock_source": clock_source, "large": large}
+         "sim_time": sim_time, "clock_source": clock_source, "large": large,
+         "first_call": first_call}
 
 
 def main():

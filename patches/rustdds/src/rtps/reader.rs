@@ -1466,7 +1466,13 @@ impl Reader {
       AckNack {
         reader_id: self.entity_id(),
         writer_id: remote_writer_guid.entity_id,
-        reader_sn_state: SequenceNumberSet::new_empty(SequenceNumber::new(1)),
+        // perpetua: base 0, as Fast DDS's readers send it
+        // (WriterProxy::perform_initial_ack_nack) and its writers take it as
+        // preemptive: they answer with a HEARTBEAT at once. To base 1 (the
+        // release's) a Fast DDS writer gave no answer, so a sample it had
+        // sent before this reader matched it (an rclpy client's first
+        // request) waited for its periodic HEARTBEAT, 3 s.
+        reader_sn_state: SequenceNumberSet::new_empty(SequenceNumber::new(0)),
         count: acknack_count,
       },
       InfoDestination {
