@@ -85,9 +85,21 @@ pub(crate) fn run(command: &BagCommand) -> anyhow::Result<()> {
         BagCommand::Info { bag } => {
             let contents = bag::read(bag).with_context(|| format!("reading {}", bag.display()))?;
             print!("{}", info(bag, &contents));
-            Ok(())
+            // A damaged bag is shown, as far as it reads, and is an error.
+            match contents.damage.first() {
+                None => Ok(()),
+                Some(d) => Err(anyhow::anyhow!(
+                    "{}: {} damaged part(s), the first at {d}",
+                    bag::mcap_file(bag).unwrap_or_else(|_| bag.clone()).display(),
+                    contents.damage.len()
+                )),
+            }
         }
         BagCommand::Recover { bag, out } => {
+            let contents = bag::read(bag).with_context(|| format!("reading {}", bag.display()))?;
+            for d in &contents.damage {
+                eprintln!("perpetua bag recover: {}: {d}; passed over", bag.display());
+            }
             let summary = bag::recover(bag, out).with_context(|| format!("recovering {}", bag.display()))?;
             let total: u64 = summary.counts.iter().sum();
             println!("recovered {total} messages into {}", out.display());
@@ -125,11 +137,16 @@ pub(crate) fn info(path: &Path, c: &BagContents) -> String {
             t.name, t.type_name, t.count
         );
     }
-    if !c.complete {
+    for d in &c.damage {
+        let _ = writeln!(s, "Damaged:           {d}; passed over");
+    }
+    if let Some(at) = c.torn_at {
         let _ = writeln!(
             s,
-            "Torn:              the file ends before its summary; `perpetua bag recover` rewrites it"
+            "Torn:              the file ends at offset {at}, before its summary; `perpetua bag recover` rewrites it"
         );
+    } else if !c.complete && c.damage.is_empty() {
+        let _ = writeln!(s, "Incomplete:        the file has no footer; `perpetua bag recover` rewrites it");
     }
     // The episode: per UAV, from its telemetry and reward topics.
     let mut uavs = Vec::new();

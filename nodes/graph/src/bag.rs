@@ -12,6 +12,8 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use mcap::records::MessageHeader;
+
+use crate::bag_scan;
 use perpetua_msgs::RosMessage;
 
 /// Why a bag could not be written or read.
@@ -321,109 +323,93 @@ pub struct TopicInfo {
     pub count: u64,
 }
 
-/// What is in a bag: its topics, span and messages, in log-time order.
+/// What is in a bag: its topics, span and messages, in the file's order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BagContents {
     /// Topics in channel order.
     pub topics: Vec<TopicInfo>,
     /// (topic index, log time ns, payload), as stored.
     pub messages: Vec<(usize, u64, Vec<u8>)>,
-    /// Whether the file was complete (false: torn, read as far as it goes).
+    /// Whether the file is a complete bag, undamaged (false: torn or
+    /// damaged, read as far as it goes).
     pub complete: bool,
+    /// Where the file ends before its end, if it does (a recorder killed).
+    pub torn_at: Option<u64>,
+    /// The damage found, each with its offset (chunks that fail their CRC
+    /// or do not decompress, lengths past what holds them, messages of no
+    /// channel), passed over.
+    pub damage: Vec<bag_scan::Damage>,
     /// The clock that stamped the messages, if the bag says.
     pub clock: Option<BagClock>,
+    /// Each topic's schema text and offered QoS as the file's records give them.
+    schemas: Vec<(String, String)>,
 }
 
-/// The clock a bag's metadata record names, read from the top of the file
-/// (a torn file keeps it: it is written before any message).
-fn bag_clock(bytes: &[u8]) -> Option<BagClock> {
-    let reader =
-        mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).ok()?;
-    reader.map_while(Result::ok).find_map(|r| match r {
-        mcap::records::Record::Metadata(m) if m.name == CLOCK_METADATA => {
-            m.metadata.get("clock").and_then(|c| BagClock::from_name(c))
-        }
-        _ => None,
-    })
-}
-
-/// Reads every message of a bag; a torn file (a recorder killed before it
-/// finished) is read up to its last complete chunk.
+/// Reads every intact message of a bag, read as untrusted input
+/// ([`bag_scan`]): a torn file (a recorder killed before it finished) is
+/// read up to its last complete chunk, a damaged one around its damage.
 pub fn read(bag: &Path) -> Result<BagContents, BagError> {
     let path = mcap_file(bag)?;
     let bytes = std::fs::read(&path).map_err(io(&path))?;
+    let scan = bag_scan::scan(&bytes).map_err(|e| BagError::NotABag(format!("{}: {e}", path.display())))?;
     let mut topics: Vec<TopicInfo> = Vec::new();
+    let mut schemas = Vec::new();
     let mut index: BTreeMap<u16, usize> = BTreeMap::new();
-    let mut messages = Vec::new();
-    let options = mcap::read::Options::IgnoreEndMagic;
-    let stream = mcap::MessageStream::new_with_options(&bytes, options.into()).map_err(mcap_err(&path))?;
-    let mut complete = true;
-    for m in stream {
-        match m {
-            Ok(m) => {
-                let i = *index.entry(m.channel.id).or_insert_with(|| {
-                    topics.push(TopicInfo {
-                        name: m.channel.topic.clone(),
-                        type_name: m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone()),
-                        count: 0,
-                    });
-                    topics.len() - 1
-                });
-                topics[i].count += 1;
-                messages.push((i, m.log_time, m.data.into_owned()));
-            }
-            Err(_) => {
-                complete = false;
-                break;
-            }
-        }
+    let mut messages = Vec::with_capacity(scan.messages.len());
+    for m in &scan.messages {
+        let i = *index.entry(m.channel_id).or_insert_with(|| {
+            let channel = &scan.channels[&m.channel_id];
+            let schema = scan.schemas.get(&channel.schema_id);
+            topics.push(TopicInfo {
+                name: channel.topic.clone(),
+                type_name: schema.map_or(String::new(), |s| s.0.clone()),
+                count: 0,
+            });
+            schemas.push((
+                schema.map_or(String::new(), |s| String::from_utf8_lossy(&s.1).into_owned()),
+                channel.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
+            ));
+            topics.len() - 1
+        });
+        topics[i].count += 1;
+        messages.push((i, m.log_time, m.data.clone()));
     }
-    if complete {
-        // A file without its summary is torn even if every record parsed.
-        complete = bytes.ends_with(mcap::MAGIC);
-    }
-    Ok(BagContents { topics, messages, complete, clock: bag_clock(&bytes) })
+    let clock = scan
+        .metadata
+        .iter()
+        .find(|(name, _)| name == CLOCK_METADATA)
+        .and_then(|(_, m)| m.get("clock"))
+        .and_then(|c| BagClock::from_name(c));
+    Ok(BagContents {
+        topics,
+        messages,
+        complete: scan.complete(),
+        torn_at: scan.torn_at,
+        damage: scan.damage,
+        clock,
+        schemas,
+    })
 }
 
-/// Rewrites the readable part of a (torn) bag into a complete bag at `out`.
+/// Rewrites every intact message of a torn or damaged bag, and nothing
+/// else, into a complete bag at `out`.
 pub fn recover(bag: &Path, out: &Path) -> Result<BagSummary, BagError> {
     let contents = read(bag)?;
-    let path = mcap_file(bag)?;
-    let bytes = std::fs::read(&path).map_err(io(&path))?;
-    // Schemas and QoS come from the torn file's own records.
-    let mut specs: Vec<(String, String, String, String)> = Vec::new();
-    let options = mcap::read::Options::IgnoreEndMagic;
-    if let Ok(stream) = mcap::MessageStream::new_with_options(&bytes, options.into()) {
-        for m in stream.map_while(Result::ok) {
-            if !specs.iter().any(|s| s.0 == m.channel.topic) {
-                let schema = m.channel.schema.as_ref();
-                specs.push((
-                    m.channel.topic.clone(),
-                    schema.map_or(String::new(), |s| s.name.clone()),
-                    schema.map_or(String::new(), |s| String::from_utf8_lossy(&s.data).into_owned()),
-                    m.channel.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
-                ));
-            }
-        }
-    }
     let topics: Vec<TopicSpec> = contents
         .topics
         .iter()
-        .map(|t| {
-            let spec = specs.iter().find(|s| s.0 == t.name);
-            let qos_text = spec.map_or("", |s| s.3.as_str());
-            TopicSpec {
-                name: t.name.clone(),
-                type_name: t.type_name.clone(),
-                schema: spec.map_or(String::new(), |s| s.2.clone()),
-                qos: Qos {
-                    transient_local: qos_text.contains("transient_local"),
-                    depth: qos_text
-                        .lines()
-                        .find_map(|l| l.trim().strip_prefix("depth:").and_then(|d| d.trim().parse().ok()))
-                        .unwrap_or(10),
-                },
-            }
+        .zip(&contents.schemas)
+        .map(|(t, (schema, qos_text))| TopicSpec {
+            name: t.name.clone(),
+            type_name: t.type_name.clone(),
+            schema: schema.clone(),
+            qos: Qos {
+                transient_local: qos_text.contains("transient_local"),
+                depth: qos_text
+                    .lines()
+                    .find_map(|l| l.trim().strip_prefix("depth:").and_then(|d| d.trim().parse().ok()))
+                    .unwrap_or(10),
+            },
         })
         .collect();
     let mut writer = BagWriter::create(out, topics, contents.clock)?;

@@ -4,5 +4,6 @@
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod bag;
+pub mod bag_scan;
 pub mod messages;
 pub mod recorder;

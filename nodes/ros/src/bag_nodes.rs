@@ -201,9 +201,23 @@ pub fn replay(bag_dir: &Path, rate: f64, topics: Option<&[String]>, clock: bool)
     let t0 = messages.first().map_or(0, |m| m.1);
     let start = Instant::now();
     let mut sent = 0;
+    // A bag's times are the file's word: a jump longer than any the graph
+    // makes (a log time of 2^63 - 1, or of 0 in a wall-clock bag) would be
+    // slept through for years. It is reported and skipped.
+    let (mut last, mut skipped) = (t0, 0u64);
     for (topic, t, payload) in &messages {
+        if t - last > MAX_REPLAY_JUMP_NS {
+            eprintln!(
+                "replay: the bag's time jumps {:.3} s, from {} to {} ns; the jump is skipped",
+                (t - last) as f64 * 1e-9,
+                last,
+                t
+            );
+            skipped += t - last;
+        }
+        last = *t;
         let Some(w) = writers.get(topic) else { continue };
-        let due = Duration::from_nanos(((t - t0) as f64 / rate) as u64);
+        let due = Duration::from_nanos(((t - t0 - skipped) as f64 / rate) as u64);
         if let Some(wait) = due.checked_sub(start.elapsed()) {
             std::thread::sleep(wait);
         }
@@ -219,6 +233,10 @@ pub fn replay(bag_dir: &Path, rate: f64, topics: Option<&[String]>, clock: bool)
     std::thread::sleep(Duration::from_millis(2000));
     Ok(sent)
 }
+
+/// The longest time between two messages that replay waits through (at
+/// rate 1): the graph publishes every tick, and an episode lasts minutes.
+pub const MAX_REPLAY_JUMP_NS: u64 = 60_000_000_000;
 
 /// A flag set on SIGINT and SIGTERM.
 pub fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {

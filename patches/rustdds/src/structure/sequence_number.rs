@@ -465,6 +465,10 @@ where
       //
       // Without this chek the addition operation below could overflow.
       Err(speedy::Error::custom(format!("NumberSet size too large: {num_bits} > 256.")).into())
+    } else if i64::from(bitmap_base.clone()).checked_add(<i64 as From<u32>>::from(num_bits)).is_none() {
+      // perpetua: the set's members are base + bit; a base this near the
+      // largest number overflowed there (wrapped round in a release build).
+      Err(speedy::Error::custom("NumberSet base too large: its members overflow.".to_string()).into())
     } else {
       let word_count = num_bits.div_ceil(32);
       let mut bitmap: Vec<u32> = Vec::with_capacity(word_count as usize);
@@ -724,4 +728,16 @@ mod tests {
             0x00, 0x00, 0x00, 0x0E,
             0x5A, 0xA4, 0x00, 0x00]
   });
+
+  // perpetua: a set whose members would overflow is refused when read.
+  #[test]
+  fn a_number_set_whose_members_overflow_is_refused() {
+    use speedy::{Endianness, Readable};
+    // bitmapBase i64::MAX (high 0x7fffffff, low 0xffffffff), numBits 1, one word.
+    let bytes = [0xff, 0xff, 0xff, 0x7f, 0xff, 0xff, 0xff, 0xff, 1, 0, 0, 0, 0, 0, 0, 0x80];
+    assert!(SequenceNumberSet::read_from_buffer_with_ctx(Endianness::LittleEndian, &bytes).is_err());
+    let ok = [0, 0, 0, 0, 5, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0x80];
+    let set = SequenceNumberSet::read_from_buffer_with_ctx(Endianness::LittleEndian, &ok).unwrap();
+    assert_eq!(set.iter().collect::<Vec<_>>(), [SequenceNumber::new(5)]);
+  }
 }
