@@ -204,16 +204,22 @@ fn replay_skips_a_jump_in_the_bags_times_instead_of_sleeping_through_it() {
     writer.finish().unwrap();
     let domain = common::domain(1);
     let started = Instant::now();
-    let replay = Command::new(common::perpetua())
+    let mut replay = Command::new(common::perpetua());
+    // A replay that sleeps through the jump must not outlive the test.
+    perpetua::die_with_parent(&mut replay);
+    let mut child = replay
         .arg("replay")
         .arg(&out)
         .env("ROS_DOMAIN_ID", domain.to_string())
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .output()
+        .stderr(std::process::Stdio::piped())
+        .spawn()
         .unwrap();
+    // Its own 2 s before and after, not 292 years: killed past a minute.
+    let status = common::until("replay's end", 60, || child.try_wait().unwrap());
+    let replay = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&replay.stderr);
-    assert!(replay.status.success(), "{stderr}");
+    assert!(status.success(), "{stderr}");
     assert!(stderr.contains("the jump is skipped") && stderr.contains("published 3 messages"), "{stderr}");
-    // Its own 2 s before and after, not 292 years.
-    assert!(started.elapsed().as_secs() < 60, "replay took {:?}", started.elapsed());
+    eprintln!("replay took {:.1} s", started.elapsed().as_secs_f64());
 }

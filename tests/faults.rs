@@ -208,6 +208,7 @@ fn children_with(parent: u32, needle: &str) -> Vec<i32> {
 fn in_lockstep_an_episode_whose_controllers_were_killed_and_restarted_is_the_uninterrupted_one() {
     use perpetua_msgs::perpetua_msgs::msg::LearningTelemetry;
     // The DDS engine runs episode 0 on this domain and episode 1 on the next.
+    let _turn = DOMAIN_7.lock().unwrap_or_else(|e| e.into_inner());
     let d = domain(6);
     let dir = tempfile::tempdir().unwrap();
     let points = "experiment.start_points=[[-2.0, 0.0, 2.0], [-2.0, 1.0, 2.0]]";
@@ -487,18 +488,25 @@ fn a_chaos_run_of_ten_random_kills_in_one_episode_loses_nothing() {
     run_with_faults(domain(1), "4", at + 20.0, &faults);
 }
 
+/// Domain 7 is the lockstep test's second episode's and the recorder test's: one at a time.
+static DOMAIN_7: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn a_killed_recorder_is_started_again_into_a_bag_of_its_own_and_both_bags_read() {
+    let _turn = DOMAIN_7.lock().unwrap_or_else(|e| e.into_inner());
     let d = domain(7);
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("episode");
     let bag_arg = bag.display().to_string();
     let mut launch =
-        start(d, &["launch", "--respawn", "--rtf", "5", "--duration", "12", "--record", &bag_arg]);
+        start(d, &["launch", "--respawn", "--rtf", "4", "--duration", "40", "--record", &bag_arg]);
     let pid = launch.0.id();
     let recorder = until("the recorder", 30, || children_with(pid, "record").first().copied());
-    // It has begun its bag: the MCAP file is there.
-    until("the first bag's file", 30, || bag.join("episode_0.mcap").exists().then_some(()));
+    // It has written a chunk of its bag: messages that a recover must keep.
+    let first = bag.join("episode_0.mcap");
+    until("the first bag's first chunk", 60, || {
+        perpetua_graph::bag::read(&bag).ok().filter(|c| !c.messages.is_empty()).map(|_| ())
+    });
     unsafe { libc::kill(recorder, libc::SIGKILL) };
     until("the recorder started again", 30, || {
         let now = children_with(pid, "record");
@@ -521,9 +529,11 @@ fn a_killed_recorder_is_started_again_into_a_bag_of_its_own_and_both_bags_read()
     let out = Command::new(common::perpetua())
         .arg("bag")
         .arg("recover")
-        .arg(&bag)
+        .arg(&first)
         .arg(&recovered)
         .output()
         .unwrap();
     assert!(out.status.success(), "bag recover {}: {}", bag.display(), String::from_utf8_lossy(&out.stderr));
+    let kept = perpetua_graph::bag::read(&recovered).unwrap();
+    assert!(kept.complete && !kept.messages.is_empty(), "the killed recorder's messages are kept");
 }

@@ -299,9 +299,12 @@ fn crafted_and_mutated_datagrams_do_not_kill_or_bloat_a_node() {
                 .collect(),
         ),
         (
-            "DATA_FRAGs of 60 MiB samples from a writer nobody matched",
-            (1..=8)
-                .map(|n| (rtps(&stranger, &[data_frag(server_r, [0, 0, n, 0x03], 1, 60 << 20)]), server_port))
+            // Within the nodes' largest sample (4 MiB), so that it is the
+            // matched-writer check that drops them; 40 writers' 3 MiB
+            // zero-filled were 120 MiB before.
+            "DATA_FRAGs of 3 MiB samples from 40 writers nobody matched",
+            (1..=40)
+                .map(|n| (rtps(&stranger, &[data_frag(server_r, [0, 0, n, 0x03], 1, 3 << 20)]), server_port))
                 .collect(),
         ),
         (

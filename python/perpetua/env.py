@@ -156,7 +156,10 @@ class PerpetuaParallelEnv(ParallelEnv):
             raise TypeError(f"options must be a dict (e.g. {{'starts': [[0, 0, 0], ...]}}), got {options!r}")
         starts = (options or {}).get("starts")
         if starts is not None:
-            starts = [[_int64(v, "options['starts']") for v in s] for s in _sequence(starts, "options['starts']")]
+            starts = [
+                [_int64(v, "options['starts']") for v in _sequence(s, "options['starts']")]
+                for s in _sequence(starts, "options['starts']")
+            ]
         if seed is not None:
             try:
                 seed = operator.index(seed)
@@ -284,6 +287,8 @@ class PerpetuaAECEnv(AECEnv):
     def step(self, action):
         if not hasattr(self, "agent_selection"):
             raise ResetNeeded("call reset() before step()")
+        if not self.agents:
+            raise ResetNeeded("the episode is over; call reset()")
         agent = self.agent_selection
         if self.terminations[agent] or self.truncations[agent]:
             self._was_dead_step(action)

@@ -351,12 +351,15 @@ pub struct BagContents {
 pub fn read(bag: &Path) -> Result<BagContents, BagError> {
     let path = mcap_file(bag)?;
     let bytes = std::fs::read(&path).map_err(io(&path))?;
-    let scan = bag_scan::scan(&bytes).map_err(|e| BagError::NotABag(format!("{}: {e}", path.display())))?;
+    let mut scan =
+        bag_scan::scan(&bytes).map_err(|e| BagError::NotABag(format!("{}: {e}", path.display())))?;
     let mut topics: Vec<TopicInfo> = Vec::new();
     let mut schemas = Vec::new();
     let mut index: BTreeMap<u16, usize> = BTreeMap::new();
-    let mut messages = Vec::with_capacity(scan.messages.len());
-    for m in &scan.messages {
+    let complete = scan.complete();
+    let scanned = std::mem::take(&mut scan.messages);
+    let mut messages = Vec::with_capacity(scanned.len());
+    for m in scanned {
         let i = *index.entry(m.channel_id).or_insert_with(|| {
             let channel = &scan.channels[&m.channel_id];
             let schema = scan.schemas.get(&channel.schema_id);
@@ -372,7 +375,7 @@ pub fn read(bag: &Path) -> Result<BagContents, BagError> {
             topics.len() - 1
         });
         topics[i].count += 1;
-        messages.push((i, m.log_time, m.data.clone()));
+        messages.push((i, m.log_time, m.data));
     }
     let clock = scan
         .metadata
@@ -380,15 +383,7 @@ pub fn read(bag: &Path) -> Result<BagContents, BagError> {
         .find(|(name, _)| name == CLOCK_METADATA)
         .and_then(|(_, m)| m.get("clock"))
         .and_then(|c| BagClock::from_name(c));
-    Ok(BagContents {
-        topics,
-        messages,
-        complete: scan.complete(),
-        torn_at: scan.torn_at,
-        damage: scan.damage,
-        clock,
-        schemas,
-    })
+    Ok(BagContents { topics, messages, complete, torn_at: scan.torn_at, damage: scan.damage, clock, schemas })
 }
 
 /// Rewrites every intact message of a torn or damaged bag, and nothing

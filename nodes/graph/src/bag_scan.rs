@@ -28,7 +28,21 @@ const OP_CHANNEL: u8 = 0x04;
 const OP_MESSAGE: u8 = 0x05;
 const OP_CHUNK: u8 = 0x06;
 const OP_METADATA: u8 = 0x0c;
+const OP_MESSAGE_INDEX: u8 = 0x07;
 const OP_DATA_END: u8 = 0x0f;
+
+/// Checks a MessageIndex record's body: a channel id, then a byte array of
+/// (log time, offset) pairs that ends the record.
+fn message_index(body: &[u8]) -> Result<(), String> {
+    let mut b = Body::new(body);
+    let _channel = b.u16()?;
+    let n = b.u32()?;
+    let entries = b.take(u64::from(n))?;
+    if entries.len() % 16 != 0 || !b.rest().is_empty() {
+        return Err("a MessageIndex record whose entries do not fill it".to_owned());
+    }
+    Ok(())
+}
 
 /// A channel as its record gives it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -181,12 +195,18 @@ fn chunk_records(body: &[u8]) -> Result<Vec<u8>, String> {
     let compression = b.string()?;
     let length = b.u64()?;
     let records = b.take(length)?;
+    if !b.rest().is_empty() {
+        return Err("a chunk whose records end before its record does".to_owned());
+    }
     if uncompressed_size > MAX_CHUNK {
         return Err(format!(
             "a chunk of {uncompressed_size} bytes decompressed, more than the {MAX_CHUNK} read"
         ));
     }
     let data = match compression.as_str() {
+        "" if records.len() as u64 != uncompressed_size => {
+            return Err(format!("a chunk of {} bytes where it states {uncompressed_size}", records.len()))
+        }
         "" => records.to_vec(),
         "zstd" => zstd::bulk::decompress(records, uncompressed_size as usize)
             .map_err(|e| format!("a zstd chunk that does not decompress: {e}"))?,
@@ -232,11 +252,8 @@ impl Scan {
                 let log_time = b.u64()?;
                 let _publish_time = b.u64()?;
                 let data = b.rest().to_vec();
-                if !self.channels.contains_key(&channel_id) {
-                    return Err(format!(
-                        "a message of channel {channel_id}, which no channel record defines"
-                    ));
-                }
+                // Its channel may be defined later (the summary repeats the
+                // channels of a chunk that was damaged): resolved at the end.
                 self.messages.push(Message { channel_id, log_time, data });
             }
             OP_METADATA => {
@@ -247,6 +264,20 @@ impl Scan {
             _ => {}
         }
         Ok(())
+    }
+
+    /// Drops the messages of channels no record defines, as one damage.
+    fn resolve_orphans(&mut self) {
+        let before = self.messages.len();
+        let channels = &self.channels;
+        self.messages.retain(|m| channels.contains_key(&m.channel_id));
+        let orphans = before - self.messages.len();
+        if orphans > 0 {
+            self.damage.push(Damage {
+                offset: 0,
+                what: format!("{orphans} messages of channels that no channel record defines, left out"),
+            });
+        }
     }
 
     /// Takes a chunk at `offset`: its records, or damage.
@@ -306,21 +337,43 @@ pub fn scan(bytes: &[u8]) -> Result<Scan, String> {
                     what: "the footer is not followed by MCAP's closing magic alone".into(),
                 });
             }
+            s.resolve_orphans();
             return Ok(s);
         }
         match next_record(bytes, at) {
             Ok((opcode, body, end)) => {
-                match opcode {
-                    OP_CHUNK => s.chunk(at, body),
-                    OP_FOOTER => s.footer = true,
-                    OP_DATA_END | 0x07..=0x0b | 0x0d | 0x0e | 0x01 => {}
-                    _ => {
-                        if let Err(what) = s.record(opcode, body) {
-                            s.damage.push(Damage { offset: at as u64, what });
-                        }
+                // A record whose length was damaged frames, but its body
+                // does not parse: what it swallowed is searched for a chunk.
+                let framing = match opcode {
+                    OP_CHUNK => {
+                        s.chunk(at, body);
+                        Ok(())
                     }
+                    OP_FOOTER => {
+                        s.footer = true;
+                        Ok(())
+                    }
+                    OP_MESSAGE_INDEX => message_index(body),
+                    0x00 | 0x10..=0x7f => Err(format!("a record of reserved opcode 0x{opcode:02x}")),
+                    OP_DATA_END | 0x01 | 0x08..=0x0b | 0x0d | 0x0e | 0x80..=0xff => Ok(()),
+                    _ => s.record(opcode, body),
+                };
+                match framing {
+                    Ok(()) => at = end,
+                    Err(what) => match next_intact_chunk(bytes, at + 1) {
+                        Some(next) => {
+                            s.damage.push(Damage {
+                                offset: at as u64,
+                                what: format!("{what}; read on from the next intact chunk, at offset {next}"),
+                            });
+                            at = next;
+                        }
+                        None => {
+                            s.damage.push(Damage { offset: at as u64, what });
+                            at = end;
+                        }
+                    },
                 }
-                at = end;
             }
             Err(what) => {
                 // Past the last record that frames: a torn end if nothing
@@ -335,15 +388,23 @@ pub fn scan(bytes: &[u8]) -> Result<Scan, String> {
                     }
                     None => {
                         s.torn_at = Some(at as u64);
+                        s.resolve_orphans();
                         return Ok(s);
                     }
                 }
             }
         }
     }
-    if !s.footer {
+    if s.footer {
+        // The footer was the file's last record: the closing magic is missing.
+        s.damage.push(Damage {
+            offset: at as u64,
+            what: "the file ends after its footer, without MCAP's closing magic".into(),
+        });
+    } else {
         s.torn_at = Some(at as u64);
     }
+    s.resolve_orphans();
     Ok(s)
 }
 
@@ -448,7 +509,7 @@ mod tests {
         // The channel was in the damaged chunk: the next one's message has none.
         assert!(s.messages.is_empty());
         assert!(
-            s.damage.iter().any(|d| d.what.contains("which no channel record defines")),
+            s.damage.iter().any(|d| d.what.contains("1 messages of channels that no channel record")),
             "{:?}",
             s.damage
         );

@@ -134,19 +134,20 @@ impl DomainParticipantBuilder {
     self
   }
 
-  /// perpetua: how often the participant announces itself (SPDP); the
-  /// lease it announces is five times this, so that peers drop it this soon
-  /// after it died without a word (SIGKILL). Default: 10 s (a 50 s lease).
   /// perpetua: the largest sample, in serialized bytes, this participant
   /// reassembles from DATA_FRAGs (64 MiB unless set). A DATA_FRAG's
   /// sampleSize is the sender's word and sizes the reassembly buffer; the
   /// buffers of one writer may hold twice this, those of all the
-  /// participant's readers four times.
+  /// participant's user readers four times (its discovery readers have a
+  /// budget of their own, of 256 KiB samples).
   pub fn max_sample_size(mut self, bytes: usize) -> Self {
     self.max_sample_size = bytes;
     self
   }
 
+  /// perpetua: how often the participant announces itself (SPDP); the
+  /// lease it announces is five times this, so that peers drop it this soon
+  /// after it died without a word (SIGKILL). Default: 10 s (a 50 s lease).
   pub fn spdp_period(mut self, period: Duration) -> Self {
     self.spdp_period = Some(period);
     self

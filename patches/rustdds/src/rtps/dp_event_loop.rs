@@ -107,8 +107,10 @@ pub struct DPEventLoop {
 
   writers: HashMap<EntityId, Writer>,
   udp_sender: Rc<UDPSender>,
-  // perpetua: the reassembly budget all this participant's readers share.
+  // perpetua: the reassembly budget all this participant's user readers
+  // share, and the built-in readers'.
   reassembly_limits: Rc<ReassemblyLimits>,
+  built_in_reassembly_limits: Rc<ReassemblyLimits>,
 
   // nonblocking-transmit: per-socket round-robin of writers that have bulk DATA
   // to send but hit WouldBlock. Served on write readiness, control first.
@@ -233,6 +235,9 @@ impl DPEventLoop {
       udp_listeners,
       udp_sender: Rc::new(udp_sender),
       reassembly_limits: Rc::default(),
+      built_in_reassembly_limits: Rc::new(ReassemblyLimits::new(
+        ReassemblyLimits::BUILT_IN_MAX_SAMPLE_SIZE,
+      )),
       message_receiver: MessageReceiver::new(
         participant_guid_prefix,
         acknack_sender,
@@ -1081,7 +1086,12 @@ impl DPEventLoop {
       self.shared_timer.clone(),
       self.participant_status_sender.clone(),
     );
-    new_reader.set_reassembly_limits(Rc::clone(&self.reassembly_limits));
+    let limits = if new_reader.guid().entity_id.entity_kind.is_user_defined() {
+      &self.reassembly_limits
+    } else {
+      &self.built_in_reassembly_limits
+    };
+    new_reader.set_reassembly_limits(Rc::clone(limits));
 
     // Reader commands share the poll waker. The ready queue records the entity
     // id, so there is nothing to register under the reader token.

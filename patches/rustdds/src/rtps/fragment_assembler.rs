@@ -42,6 +42,12 @@ impl ReassemblyLimits {
   /// The largest sample RustDDS reassembles unless told otherwise.
   pub const DEFAULT_MAX_SAMPLE_SIZE: usize = 64 * 1024 * 1024;
 
+  /// The largest sample a built-in (discovery) reader reassembles: their
+  /// samples are a participant's or an endpoint's description, kilobytes.
+  /// They have a budget of their own, since they take fragments from
+  /// participants not yet discovered, that is from anyone.
+  pub const BUILT_IN_MAX_SAMPLE_SIZE: usize = 256 * 1024;
+
   /// Limits for samples of at most `max_sample_size` bytes: one writer may
   /// have two such samples in reassembly, the participant's readers four.
   pub fn new(max_sample_size: usize) -> Self {
@@ -413,6 +419,11 @@ impl FragmentAssembler {
   // AssemblyBuffers   self.assembly_buffers.keys()
   // }
 
+  /// perpetua: whether no sample is in reassembly.
+  pub fn is_empty(&self) -> bool {
+    self.assembly_buffers.is_empty()
+  }
+
   pub fn is_partially_received(&self, sn: SequenceNumber) -> bool {
     self.assembly_buffers.contains_key(&sn)
     // assembly buffers map contains a key (SN) if and only if we have some
@@ -547,7 +558,7 @@ mod tests {
     let mut a = FragmentAssembler::new(1024, true, limits.clone());
     let mut b = FragmentAssembler::new(1024, true, limits.clone());
     let flags = enumflags2::BitFlags::<DATAFRAG_Flags>::empty();
-    let mut frag = |sn: i64| {
+    let frag = |sn: i64| {
       let mut f = datafrag(1, 1, 1024, 4096, vec![0u8; 1024]);
       f.writer_sn = SequenceNumber::new(sn);
       f

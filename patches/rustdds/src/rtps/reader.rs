@@ -470,6 +470,9 @@ impl Reader {
   }
 
   pub fn remove_writer_proxy(&mut self, writer_guid: GUID) {
+    // perpetua: its samples in reassembly go with it, and their bytes back
+    // to the participant's budget.
+    self.fragment_assemblers.remove(&writer_guid);
     if self.matched_writers.contains_key(&writer_guid) {
       self.matched_writers.remove(&writer_guid);
       self
@@ -670,6 +673,16 @@ impl Reader {
       );
     } else {
       self.garbage_collect_fragments();
+    }
+    // perpetua: no assembler is kept for a writer with nothing in
+    // reassembly: a stateless reader takes fragments from anyone, and one
+    // kept per GUID prefix a stranger made up grew without bound.
+    if self
+      .fragment_assemblers
+      .get(&writer_guid)
+      .is_some_and(FragmentAssembler::is_empty)
+    {
+      self.fragment_assemblers.remove(&writer_guid);
     }
   }
 
@@ -1466,13 +1479,17 @@ impl Reader {
       AckNack {
         reader_id: self.entity_id(),
         writer_id: remote_writer_guid.entity_id,
-        // perpetua: base 0, as Fast DDS's readers send it
-        // (WriterProxy::perform_initial_ack_nack) and its writers take it as
-        // preemptive: they answer with a HEARTBEAT at once. To base 1 (the
+        // perpetua: base 0 to a Fast DDS writer, as Fast DDS's readers send
+        // it (WriterProxy::perform_initial_ack_nack): its writers take it as
+        // preemptive and answer with a HEARTBEAT at once. To base 1 (the
         // release's) a Fast DDS writer gave no answer, so a sample it had
         // sent before this reader matched it (an rclpy client's first
-        // request) waited for its periodic HEARTBEAT, 3 s.
-        reader_sn_state: SequenceNumberSet::new_empty(SequenceNumber::new(0)),
+        // request) waited for its periodic HEARTBEAT, 3 s. Base 1 to the
+        // others: Cyclone DDS takes base 0 only from eProsima's and RTI's
+        // readers and drops it from anyone else as malformed.
+        reader_sn_state: SequenceNumberSet::new_empty(SequenceNumber::new(
+          if is_eprosima(&remote_writer_guid.prefix) { 0 } else { 1 },
+        )),
         count: acknack_count,
       },
       InfoDestination {
@@ -1496,6 +1513,13 @@ impl Reader {
     })
   }
 } // impl Reader
+
+/// perpetua: whether a GUID prefix is Fast DDS's: eProsima's vendor id
+/// (1.15) in its first two bytes, where Fast DDS puts it
+/// (`RTPSDomainImpl::create_guid_prefix`).
+fn is_eprosima(prefix: &GuidPrefix) -> bool {
+  prefix.as_ref()[..2] == [0x01, 0x0f]
+}
 
 impl HasQoSPolicy for Reader {
   fn qos(&self) -> QosPolicies {

@@ -465,7 +465,7 @@ where
       //
       // Without this chek the addition operation below could overflow.
       Err(speedy::Error::custom(format!("NumberSet size too large: {num_bits} > 256.")).into())
-    } else if i64::from(bitmap_base.clone()).checked_add(<i64 as From<u32>>::from(num_bits)).is_none() {
+    } else if num_bits > 0 && !members_fit(&bitmap_base, num_bits) {
       // perpetua: the set's members are base + bit; a base this near the
       // largest number overflowed there (wrapped round in a release build).
       Err(speedy::Error::custom("NumberSet base too large: its members overflow.".to_string()).into())
@@ -487,6 +487,18 @@ where
   fn minimum_bytes_needed() -> usize {
     size_of::<N>() + size_of::<u32>()
   }
+}
+
+/// perpetua: whether the largest member a set of `num_bits` from `base` may
+/// have, base + num_bits - 1, is a number of `N` (an `i64` or a `u32`).
+fn members_fit<N>(base: &N, num_bits: u32) -> bool
+where
+  N: Clone + From<i64>,
+  i64: From<N>,
+{
+  i64::from(base.clone())
+    .checked_add(<i64 as From<u32>>::from(num_bits) - 1)
+    .is_some_and(|last| i64::from(N::from(last)) == last)
 }
 
 impl<C: Context, N> Writable<C> for NumberSet<N>
@@ -733,11 +745,19 @@ mod tests {
   #[test]
   fn a_number_set_whose_members_overflow_is_refused() {
     use speedy::{Endianness, Readable};
-    // bitmapBase i64::MAX (high 0x7fffffff, low 0xffffffff), numBits 1, one word.
-    let bytes = [0xff, 0xff, 0xff, 0x7f, 0xff, 0xff, 0xff, 0xff, 1, 0, 0, 0, 0, 0, 0, 0x80];
+    // bitmapBase i64::MAX (high 0x7fffffff, low 0xffffffff), numBits 2: its
+    // second member is past i64::MAX. With 1 bit, the set is i64::MAX alone.
+    let bytes = [0xff, 0xff, 0xff, 0x7f, 0xff, 0xff, 0xff, 0xff, 2, 0, 0, 0, 0, 0, 0, 0x40];
     assert!(SequenceNumberSet::read_from_buffer_with_ctx(Endianness::LittleEndian, &bytes).is_err());
+    let bytes = [0xff, 0xff, 0xff, 0x7f, 0xff, 0xff, 0xff, 0xff, 1, 0, 0, 0, 0, 0, 0, 0x80];
+    assert!(SequenceNumberSet::read_from_buffer_with_ctx(Endianness::LittleEndian, &bytes).is_ok());
     let ok = [0, 0, 0, 0, 5, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0x80];
     let set = SequenceNumberSet::read_from_buffer_with_ctx(Endianness::LittleEndian, &ok).unwrap();
     assert_eq!(set.iter().collect::<Vec<_>>(), [SequenceNumber::new(5)]);
+    // A FragmentNumberSet from 0xffffffff with 2 bits: its second member is 2^32.
+    let bytes = [0xff, 0xff, 0xff, 0xff, 2, 0, 0, 0, 0, 0, 0, 0x40];
+    assert!(FragmentNumberSet::read_from_buffer_with_ctx(Endianness::LittleEndian, &bytes).is_err());
+    let bytes = [0xff, 0xff, 0xff, 0xff, 1, 0, 0, 0, 0, 0, 0, 0x80];
+    assert!(FragmentNumberSet::read_from_buffer_with_ctx(Endianness::LittleEndian, &bytes).is_ok());
   }
 }
