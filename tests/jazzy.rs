@@ -182,6 +182,24 @@ fn ros2_node_list_node_info_and_topic_list_t_see_the_graph_of_the_readme() {
     for (topic, types) in topics.as_object().unwrap() {
         assert_eq!(types.as_array().unwrap().len(), 1, "ros2 topic list -t: {topic} has types {types}");
     }
+    // ros2 topic info -v: every endpoint of the four nodes announces its
+    // type's RIHS01 hash (in its USER_DATA, as rmw does), rosidl's
+    let mut hashed = 0;
+    for (topic, ends) in got["endpoints"].as_object().unwrap() {
+        let ty = topics[topic][0].as_str().unwrap();
+        for pair in ends["type_hashes"].as_array().unwrap() {
+            let (node, hash) = (pair[0].as_str().unwrap(), pair[1].as_str().unwrap());
+            if NODES.contains(&node) {
+                assert_eq!(
+                    Some(hash),
+                    perpetua_msgs::type_hash(ty),
+                    "ros2 topic info -v {topic}: {node}'s type hash"
+                );
+                hashed += 1;
+            }
+        }
+    }
+    assert!(hashed >= 20, "{hashed} endpoints with a type hash");
     // ros2 topic info -v: every endpoint belongs to a named node
     let named: Vec<&str> = NODES.iter().copied().chain(["rclpy_graph"]).collect();
     for (topic, ends) in got["endpoints"].as_object().unwrap() {

@@ -87,10 +87,20 @@ def graph(node, seconds, expected):
     spin_until(node, seconds, complete)
     topics = dict(node.get_topic_names_and_types())
     # ros2 topic info -v TOPIC: which node each endpoint belongs to
+    def type_hash(info):
+        # As `ros2 topic info -v` prints it: RIHS01_<hex>, or INVALID.
+        h = info.topic_type_hash
+        version = getattr(h, "version", 0)
+        return "INVALID" if version == 0 else f"RIHS{version:02d}_{bytes(h.value).hex()}"
+
     endpoints = {
         t: {
             "publishers": sorted(i.node_name for i in node.get_publishers_info_by_topic(t)),
             "subscriptions": sorted(i.node_name for i in node.get_subscriptions_info_by_topic(t)),
+            "type_hashes": sorted(
+                {(i.node_name, type_hash(i))
+                 for i in node.get_publishers_info_by_topic(t) + node.get_subscriptions_info_by_topic(t)}
+            ),
         }
         for t in topics
     }
@@ -167,6 +177,48 @@ def first_call(node, seconds, _):
     start = time.monotonic()
     response = call(node, client, request, seconds)
     return {"seconds": time.monotonic() - start, "response": response}
+
+
+def answers(node, seconds, arg):
+    """After nodes were killed and restarted: does each node answer a
+    fresh client's set_parameters, the action server a /delete_model, and
+    is each topic heard? {"nodes": [...], "topics": [[name, type, depth,
+    transient_local], ...]}; what answered, in how many seconds."""
+    from rclpy.parameter_client import AsyncParameterClient
+    from perpetua_msgs.srv import DeleteModel
+
+    out = {"set_parameters": {}, "delete_model": None, "heard": {}}
+    for target in arg["nodes"]:
+        client = AsyncParameterClient(node, target)
+        start = time.monotonic()
+        if not client.wait_for_services(timeout_sec=seconds):
+            out["set_parameters"][target] = "no service"
+            continue
+        future = client.set_parameters([Parameter("use_sim_time", value=False)])
+        spin_until(node, seconds, future.done)
+        out["set_parameters"][target] = (
+            time.monotonic() - start if future.done() and future.result().results[0].successful else "no reply"
+        )
+    delete = node.create_client(DeleteModel, "/delete_model")
+    start = time.monotonic()
+    if delete.wait_for_service(timeout_sec=seconds):
+        request = DeleteModel.Request()
+        request.name = "no_such_bubble"
+        reply = call(node, delete, request, seconds)
+        out["delete_model"] = time.monotonic() - start if reply != "no reply" else "no reply"
+    got = {}
+    subs = []
+    for name, type_name, depth, latched in arg["topics"]:
+        qos = QoSProfile(
+            depth=depth,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+        subs.append(node.create_subscription(message_type(type_name), name, lambda m, n=name: got.setdefault(n, time.monotonic()), qos))
+    start = time.monotonic()
+    spin_until(node, seconds, lambda: len(got) == len(arg["topics"]))
+    out["heard"] = {name: got[name] - start if name in got else "nothing" for name, *_ in arg["topics"]}
+    return out
 
 
 def action(node, seconds, name):
@@ -295,7 +347,7 @@ def large(node, seconds, size):
 
 MODES = {"graph": graph, "echo": echo, "services": services, "action": action, "params": params,
          "sim_time": sim_time, "clock_source": clock_source, "large": large,
-         "first_call": first_call}
+         "first_call": first_call, "answers": answers}
 
 
 def main():

@@ -272,7 +272,11 @@ pub fn context() -> anyhow::Result<Context> {
         DiscoveryRange::Subnet => builder,
     };
     let dp = builder.build().context("creating the DDS participant")?;
-    Context::from_domain_participant(dp).context("creating the ROS 2 context")
+    let context = Context::from_domain_participant(dp).context("creating the ROS 2 context")?;
+    // Every endpoint announces its type's RIHS01 hash, as rmw does: `ros2
+    // topic info -v` shows it, and a Jazzy peer can check the types match.
+    context.set_type_hashes(perpetua_msgs::type_hash);
+    Ok(context)
 }
 
 /// Resolves relative names into the node's namespace and applies remaps.

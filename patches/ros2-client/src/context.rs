@@ -157,6 +157,31 @@ impl Context {
     Node::new(node_name, options, self.clone())
   }
 
+  /// perpetua: gives the RIHS01 type hash of a ROS type name
+  /// (`"pkg/msg/Type"`), which every publisher, subscription, service and
+  /// action endpoint made after this announces in its USER_DATA as
+  /// `typehash=RIHS01_...;`, as ROS 2's rmw does (`ros2 topic info -v`
+  /// shows it). Without it, or for a type it does not know, none is
+  /// announced and ROS 2 tools show the hash as INVALID.
+  pub fn set_type_hashes(&self, type_hash_of: fn(&str) -> Option<&'static str>) {
+    self.inner.lock().unwrap().type_hash_of = Some(type_hash_of);
+  }
+
+  /// `qos` for an endpoint of `topic`, with the USER_DATA of its type hash
+  /// if [`Self::set_type_hashes`] knows it.
+  fn endpoint_qos(&self, topic: &Topic, qos: Option<QosProfile>) -> Option<QosPolicies> {
+    let dds_qos = qos.map(QosPolicies::from);
+    let Some(type_hash_of) = self.inner.lock().unwrap().type_hash_of else {
+      return dds_qos;
+    };
+    let Some(hash) = ros_type_name(topic.get_type().name()).and_then(|n| type_hash_of(&n)) else {
+      return dds_qos;
+    };
+    let user_data = format!("typehash={hash};").into_bytes();
+    // An otherwise empty QoS changes nothing of the topic's when merged.
+    Some(dds_qos.unwrap_or_else(QosPolicies::qos_none).with_user_data(user_data))
+  }
+
   /// Query which DDS Domain Id we are using.
   pub fn domain_id(&self) -> u16 {
     self.inner.lock().unwrap().domain_participant.domain_id()
@@ -246,7 +271,7 @@ impl Context {
   where
     M: Serialize,
   {
-    let dds_qos = qos.map(QosPolicies::from);
+    let dds_qos = self.endpoint_qos(topic, qos);
     let datawriter = self
       .get_ros_default_publisher()
       .create_datawriter_no_key(topic, dds_qos)?;
@@ -262,7 +287,7 @@ impl Context {
   where
     M: 'static,
   {
-    let dds_qos = qos.map(QosPolicies::from);
+    let dds_qos = self.endpoint_qos(topic, qos);
     let datareader = self
       .get_ros_default_subscriber()
       .create_simple_datareader_no_key(topic, dds_qos)?;
@@ -277,7 +302,7 @@ impl Context {
   where
     SA: SerializerAdapter<M>,
   {
-    let dds_qos = qos.map(QosPolicies::from);
+    let dds_qos = self.endpoint_qos(topic, qos);
     Ok(
       self
         .get_ros_default_publisher()
@@ -294,7 +319,7 @@ impl Context {
     M: 'static,
     DA: 'static + DeserializerAdapter<M>,
   {
-    let dds_qos = qos.map(QosPolicies::from);
+    let dds_qos = self.endpoint_qos(topic, qos);
     Ok(
       self
         .get_ros_default_subscriber()
@@ -341,6 +366,10 @@ struct ContextInner {
 
   ros_parameter_events_topic: Topic,
   ros_rosout_topic: Topic,
+
+  // perpetua: the RIHS01 type hash of a ROS type name ("pkg/msg/Type"),
+  // announced in each endpoint's USER_DATA as rmw does.
+  type_hash_of: Option<fn(&str) -> Option<&'static str>>,
 }
 
 impl ContextInner {
@@ -388,6 +417,7 @@ impl ContextInner {
       ros_default_subscriber,
       ros_parameter_events_topic,
       ros_rosout_topic,
+      type_hash_of: None,
     })
   }
 
@@ -448,4 +478,31 @@ fn test_node_create() {
       NodeOptions::new().declare_parameter("foo", ParameterValue::Boolean(true)),
     )
     .is_ok();
+}
+
+/// perpetua: the ROS name (`pkg/msg/Type`) of a DDS type name as rmw makes
+/// it (`pkg::msg::dds_::Type_`).
+fn ros_type_name(dds_name: &str) -> Option<String> {
+  let mut parts = dds_name.split("::");
+  let (package, kind, dds, name) = (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
+  if dds != "dds_" || parts.next().is_some() {
+    return None;
+  }
+  Some(format!("{package}/{kind}/{}", name.strip_suffix('_')?))
+}
+
+#[cfg(test)]
+mod type_name_tests {
+  #[test]
+  fn dds_type_names_map_to_ros_names() {
+    assert_eq!(
+      super::ros_type_name("perpetua_msgs::msg::dds_::UavState_").as_deref(),
+      Some("perpetua_msgs/msg/UavState")
+    );
+    assert_eq!(
+      super::ros_type_name("perpetua_msgs::action::dds_::Move_FeedbackMessage_").as_deref(),
+      Some("perpetua_msgs/action/Move_FeedbackMessage")
+    );
+    assert_eq!(super::ros_type_name("Sample"), None);
+  }
 }

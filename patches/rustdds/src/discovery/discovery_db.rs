@@ -691,7 +691,8 @@ impl DiscoveryDB {
       reader_proxy: ReaderProxy::from(reader_proxy),
       subscription_topic_data: subscription_data,
       content_filter,
-      user_data: Vec::new(),
+      // perpetua: the reader's USER_DATA QoS, announced (the release left it empty).
+      user_data: reader.qos_policy.user_data().map(<[u8]>::to_vec).unwrap_or_default(),
     }
   }
 
