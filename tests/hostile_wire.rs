@@ -338,3 +338,183 @@ fn crafted_and_mutated_datagrams_do_not_kill_or_bloat_a_node() {
     }
     assert_healthy(&mut node, &mut targets, limit_kib, "20,000 mutated datagrams");
 }
+
+/// The node processes a launch started: (pid, its `__node:=` name).
+fn launched_nodes(launch: u32) -> Vec<(u32, String)> {
+    let children =
+        std::fs::read_to_string(format!("/proc/{launch}/task/{launch}/children")).unwrap_or_default();
+    children
+        .split_whitespace()
+        .filter_map(|p| p.parse::<u32>().ok())
+        .filter_map(|pid| {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+            let args = String::from_utf8_lossy(&cmdline).into_owned();
+            let name = args.split('\0').find_map(|a| a.strip_prefix("__node:=").map(str::to_owned))?;
+            Some((pid, name))
+        })
+        .collect()
+}
+
+fn rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+/// How long the garbage lasts: PERPETUA_HOSTILE_SECONDS, else 60 s.
+fn garbage_seconds() -> u64 {
+    std::env::var("PERPETUA_HOSTILE_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(60)
+}
+
+#[test]
+fn a_running_graph_keeps_deciding_under_a_minute_of_garbage_at_every_port() {
+    use perpetua_msgs::perpetua_msgs::msg::LearningTelemetry;
+    use perpetua_msgs::rosgraph_msgs::msg::Clock;
+    use std::time::Instant;
+
+    let domain = domain(1);
+    let launch = start(domain, &["launch", "--respawn", "--rtf", "2", "--duration", "1000", "--no-record"]);
+    let (mut node, dp) = test_node_and_participant(domain, "garbage_watch");
+    let telemetry: Vec<_> = (0..2)
+        .map(|u| subscribe_all::<LearningTelemetry>(&mut node, &format!("/uav_{u}/telemetry")))
+        .collect();
+    let t = node.create_topic(&name("/clock"), message_type_name::<Clock>(), &volatile(10)).unwrap();
+    let clock = node.create_subscription::<Clock>(&t, Some(volatile(10))).unwrap();
+    // Decisions per UAV and the latest simulated time, polled.
+    let mut decisions = [0u64; 2];
+    // Cells: the polling closure and the test's reset both reach them.
+    let last_decision = [std::cell::Cell::new(Instant::now()), std::cell::Cell::new(Instant::now())];
+    let longest_pause = [std::cell::Cell::new(Duration::ZERO), std::cell::Cell::new(Duration::ZERO)];
+    let mut sim = 0.0f64;
+    let mut poll = |decisions: &mut [u64; 2], sim: &mut f64| {
+        for u in 0..2 {
+            while let Ok(Some((m, _))) = telemetry[u].take() {
+                decisions[u] = decisions[u].max(m.decisions);
+                longest_pause[u].set(longest_pause[u].get().max(last_decision[u].get().elapsed()));
+                last_decision[u].set(Instant::now());
+            }
+        }
+        while let Ok(Some((c, _))) = clock.take() {
+            *sim = sim.max(f64::from(c.clock.sec) + f64::from(c.clock.nanosec) * 1e-9);
+        }
+    };
+    until("both UAVs deciding", 60, || {
+        poll(&mut decisions, &mut sim);
+        (decisions.iter().all(|&d| d > 0)).then_some(())
+    });
+    let nodes =
+        until("the launch's four nodes", 30, || Some(launched_nodes(launch.0.id())).filter(|n| n.len() == 4));
+    // Every port of every participant on the domain but ours: user and
+    // discovery unicast (the discovery port is one below the user one).
+    let me = ros2_client::dds::rustdds::RTPSEntity::guid(&dp).prefix;
+    let mut ports: Vec<u16> = dp
+        .discovered_readers()
+        .into_iter()
+        .filter(|r| r.reader_proxy.remote_reader_guid.prefix != me)
+        .filter_map(|r| port_of(&r.reader_proxy.unicast_locator_list))
+        .collect();
+    ports.sort_unstable();
+    ports.dedup();
+    let ports: Vec<u16> = ports.iter().flat_map(|&p| [p - 1, p]).collect();
+    assert!(ports.len() >= 8, "the four nodes' ports: {ports:?}");
+
+    // Warm-up: the rate without garbage, over 10 s.
+    let window = |decisions: &mut [u64; 2],
+                  sim: &mut f64,
+                  poll: &mut dyn FnMut(&mut [u64; 2], &mut f64),
+                  secs: u64| {
+        poll(decisions, sim);
+        let (d0, s0, t0) = (*decisions, *sim, Instant::now());
+        while t0.elapsed() < Duration::from_secs(secs) {
+            poll(decisions, sim);
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        ([(decisions[0] - d0[0]) as f64 / wall, (decisions[1] - d0[1]) as f64 / wall], (*sim - s0) / wall)
+    };
+    let (rate0, sim_rate0) = window(&mut decisions, &mut sim, &mut poll, 10);
+    let warm: Vec<u64> = nodes.iter().map(|(pid, _)| rss_kib(*pid).unwrap()).collect();
+
+    // The garbage: 1500 datagrams a second, mutations of crafted cases and
+    // random bytes, round the ports, from a thread of its own.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let sender = {
+        let (stop, ports) = (stop.clone(), ports.clone());
+        let seeds: Vec<Vec<u8>> = vec![
+            rtps(&[0x5a; 12], &[heartbeat([0; 4], [0, 0, 1, 0x03], 1, 1 << 62, 7)]),
+            rtps(&[0x5a; 12], &[gap([0; 4], [0, 0, 1, 0x03], 2, 1 << 40)]),
+            rtps(&[0x5a; 12], &[data_frag([0, 1, 0, 0xc7], [0, 1, 0, 0xc2], 1, u32::MAX)]),
+            rtps(&[0x5a; 12], &[nack_frag([0, 0, 1, 0x04], [0, 0, 1, 0x03], 1, 0xffff_fff0, 3)]),
+        ];
+        std::thread::spawn(move || {
+            let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
+            let mut mutator = Mutator(0x0bad_5eed_0bad_5eed);
+            let (start, mut sent) = (Instant::now(), 0u64);
+            while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                // 15 every 10 ms: 1500 a second.
+                for _ in 0..15 {
+                    let datagram = if mutator.below(4) == 0 {
+                        (0..mutator.below(300)).map(|_| mutator.next() as u8).collect()
+                    } else {
+                        let seed = &seeds[mutator.below(seeds.len())];
+                        mutator.mutate(seed)
+                    };
+                    let port = ports[sent as usize % ports.len()];
+                    let _ = socket.send_to(&datagram, SocketAddr::from((Ipv4Addr::LOCALHOST, port)));
+                    sent += 1;
+                }
+                let due = Duration::from_millis(sent / 15 * 10);
+                if let Some(wait) = due.checked_sub(start.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+            (sent, start.elapsed())
+        })
+    };
+    let peak = std::cell::RefCell::new(warm.clone());
+    let mut watch = |decisions: &mut [u64; 2], sim: &mut f64| {
+        poll(decisions, sim);
+        for (i, (pid, name)) in nodes.iter().enumerate() {
+            let rss = rss_kib(*pid).unwrap_or_else(|| panic!("{name} died under the garbage"));
+            let mut peak = peak.borrow_mut();
+            peak[i] = peak[i].max(rss);
+            assert!(rss <= 2 * warm[i], "{name}: {rss} KiB under the garbage, warm-up {} KiB", warm[i]);
+        }
+    };
+    for u in 0..2 {
+        longest_pause[u].set(Duration::ZERO);
+        last_decision[u].set(Instant::now());
+    }
+    let (rate, sim_rate) = window(&mut decisions, &mut sim, &mut watch, garbage_seconds());
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    let (sent, took) = sender.join().unwrap();
+    poll(&mut decisions, &mut sim);
+    eprintln!(
+        "garbage: {sent} datagrams in {:.1} s to {} ports; decisions/s {rate0:.2?} before, {rate:.2?} during; \
+         simulated s/s {sim_rate0:.2} before, {sim_rate:.2} during; longest pause {:?}; \
+         RSS KiB warm {warm:?}, peak {:?}",
+        took.as_secs_f64(),
+        ports.len(),
+        [longest_pause[0].get(), longest_pause[1].get()],
+        peak.borrow()
+    );
+    assert!(sent as f64 >= 1400.0 * took.as_secs_f64(), "{sent} datagrams in {took:?}");
+    // No node died: the same four processes.
+    assert_eq!(launched_nodes(launch.0.id()), nodes, "a node was started again under the garbage");
+    for u in 0..2 {
+        assert!(
+            rate[u] >= 0.8 * rate0[u],
+            "UAV {u}: {:.2} decisions/s under the garbage, {:.2} before",
+            rate[u],
+            rate0[u]
+        );
+        let pause = longest_pause[u].get();
+        assert!(pause <= Duration::from_secs(10), "UAV {u} paused {pause:?}");
+    }
+    assert!(
+        sim_rate >= 0.8 * sim_rate0,
+        "simulated time {sim_rate:.2} s/s under the garbage, {sim_rate0:.2} before"
+    );
+}

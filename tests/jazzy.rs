@@ -522,3 +522,84 @@ fn a_fresh_rclpy_clients_first_call_is_answered_at_once() {
     // round trip on loopback, milliseconds even on a loaded machine.
     assert!(at(1.0) < 1.0, "a first call took {:.3} s: {seconds:?}", at(1.0));
 }
+
+/// The four nodes of a two-UAV graph, each its own process, as a user
+/// starts them by hand.
+fn four_nodes(domain: u16) -> Vec<Process> {
+    vec![
+        node_process(
+            domain,
+            "physics",
+            &[
+                "-p",
+                "starts:=[-2.0, 1.0, 3.0, -2.0, 0.0, 3.0]",
+                "-p",
+                "real_time_factor:=1.0",
+                "-p",
+                "duration_s:=600.0",
+            ],
+        ),
+        node_process(domain, "action_server", &["-p", "uavs:=2"]),
+        node_process(
+            domain,
+            "uav_controller",
+            &["-r", "__node:=uav_controller_0", "-p", "uav_id:=0", "-p", "uavs:=2"],
+        ),
+        node_process(
+            domain,
+            "uav_controller",
+            &["-r", "__node:=uav_controller_1", "-p", "uav_id:=1", "-p", "uavs:=2"],
+        ),
+    ]
+}
+
+/// A fresh rclpy client's view: every node answers set_parameters, the
+/// action server a /delete_model, every topic is heard.
+fn assert_everything_answers(domain: u16, after: &str) {
+    let nodes = ["physics", "action_server", "uav_controller_0", "uav_controller_1"];
+    let topics: Vec<Value> = [
+        ("/clock", "rosgraph_msgs/msg/Clock", 10, false),
+        ("/uav_0/pose", "geometry_msgs/msg/PoseStamped", 10, false),
+        ("/uav_1", "perpetua_msgs/msg/UavState", 1, true),
+        ("/bubbles", "perpetua_msgs/msg/Bubbles", 1, true),
+        ("/uav_0/telemetry", "perpetua_msgs/msg/LearningTelemetry", 1000, true),
+        ("/uav_1/telemetry", "perpetua_msgs/msg/LearningTelemetry", 1000, true),
+    ]
+    .iter()
+    .map(|(n, t, d, l)| serde_json::json!([n, t, d, l]))
+    .collect();
+    let arg = serde_json::json!({"nodes": nodes, "topics": topics});
+    let got = rclpy(domain, "answers", 20, &arg.to_string());
+    for node in nodes {
+        assert!(got["set_parameters"][node].is_f64(), "after {after}: /{node} set_parameters: {got}");
+    }
+    assert!(got["delete_model"].is_f64(), "after {after}: /delete_model: {got}");
+    for t in &topics {
+        let name = t[0].as_str().unwrap();
+        assert!(got["heard"][name].is_f64(), "after {after}: {name} not heard: {got}");
+    }
+    eprintln!("after {after}: {got}");
+}
+
+#[test]
+fn after_nodes_are_killed_and_restarted_every_service_answers_and_every_topic_is_heard() {
+    let _turn = DOMAIN_6.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = domain(6);
+    let mut nodes = four_nodes(domain);
+    assert_everything_answers(domain, "the start");
+    for round in 1..=2 {
+        // All four killed (as a user's kill -9 of the launcher's nodes) and
+        // started again by hand.
+        for n in &mut nodes {
+            let _ = n.0.kill();
+            let _ = n.0.wait();
+        }
+        nodes = four_nodes(domain);
+        assert_everything_answers(domain, &format!("all four killed and restarted, round {round}"));
+        // One node, the action server, killed and restarted.
+        let _ = nodes[1].0.kill();
+        let _ = nodes[1].0.wait();
+        nodes[1] = node_process(domain, "action_server", &["-p", "uavs:=2"]);
+        assert_everything_answers(domain, &format!("the action server killed and restarted, round {round}"));
+    }
+}
