@@ -98,3 +98,23 @@ cargo test --release --workspace --all-features --doc
 # The environment's tests, PettingZoo's own among them; the CLI they
 # compare error messages with is the one cargo just built.
 PERPETUA_BIN="$PWD/target/release/perpetua" "$venv/bin/python" -m pytest -q python/tests
+
+# The fuzz targets (fuzz/README.md), a short run each from its seed
+# corpus, copied (libFuzzer adds to the corpus it runs): cargo-fuzz from
+# crates.io; libFuzzer's flags need nightly features, which
+# RUSTC_BOOTSTRAP lets the stable toolchain take.
+if ! command -v cargo-fuzz >/dev/null; then
+  echo "tests/run.sh: installing cargo-fuzz"
+  cargo install cargo-fuzz --locked --version 0.13.2 --quiet
+fi
+fuzz_corpus=$(mktemp -d)
+for target in rtps_message cdr_messages bag_scan; do
+  cp -r "fuzz/corpus/$target" "$fuzz_corpus/$target"
+  # libFuzzer's progress lines only to the end (pipefail keeps its status).
+  (cd fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run -O "$target" "$fuzz_corpus/$target" -- \
+    -max_total_time=15 -rss_limit_mb=2048 2>&1 | tail -n 40) || {
+    echo "tests/run.sh: fuzz target $target found a crash (fuzz/artifacts/$target)" >&2
+    exit 1
+  }
+done
+rm -rf "$fuzz_corpus"
