@@ -14,19 +14,6 @@ use std::time::Instant;
 
 use perpetua_graph::bag;
 
-/// A 60 s episode's bag from the in-process engine.
-fn original(dir: &Path) -> PathBuf {
-    let out = Command::new(common::perpetua())
-        .args(["--duration", "60", "--algorithms", "q_htn", "--quiet", "--bags"])
-        .arg(dir.join("bags"))
-        .arg("--out")
-        .arg(dir.join("results"))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    bag::mcap_file(&dir.join("bags/q_htn_00")).unwrap()
-}
-
 /// The top-level records of an MCAP file: (offset, opcode, length).
 fn records(bytes: &[u8]) -> Vec<(usize, u8, u64)> {
     let mut out = Vec::new();
@@ -70,7 +57,7 @@ fn copy(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
 #[test]
 fn damaged_bags_are_named_by_offset_recovered_around_the_damage_and_never_panic() {
     let dir = tempfile::tempdir().unwrap();
-    let file = original(dir.path());
+    let file = bag::mcap_file(&common::q_htn_bag(dir.path(), "60")).unwrap();
     let bytes = std::fs::read(&file).unwrap();
     let full = bag::read(&file).unwrap();
     assert!(full.complete && full.damage.is_empty());

@@ -44,20 +44,6 @@ fn expected(bag_dir: &Path, limit: Option<usize>) -> String {
     out
 }
 
-fn record(dir: &Path, duration: &str) -> PathBuf {
-    let out = Command::new(env!("CARGO_BIN_EXE_perpetua"))
-        .args(["--duration", duration, "--algorithms", "q_htn", "--quiet", "--set"])
-        .arg("experiment.start_points=[[-2.0, 0.0, 2.0], [-2.0, 1.0, 2.0]]")
-        .arg("--bags")
-        .arg(dir.join("bags"))
-        .arg("--out")
-        .arg(dir.join("results"))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    dir.join("bags/q_htn_00")
-}
-
 fn check(bag_dir: &Path, expected: &str, mode: &str) -> String {
     let file = bag_dir.parent().unwrap().join(format!("{mode}.jsonl"));
     std::fs::write(&file, expected).unwrap();
@@ -77,7 +63,7 @@ fn check(bag_dir: &Path, expected: &str, mode: &str) -> String {
 #[test]
 fn independent_readers_decode_every_message_of_a_recorded_bag() {
     let dir = tempfile::tempdir().unwrap();
-    let bag_dir = record(dir.path(), "12");
+    let bag_dir = common::q_htn_bag(dir.path(), "12");
     let meta = std::fs::read_to_string(bag_dir.join("metadata.yaml")).unwrap();
     for key in [
         "version: 9",
@@ -123,7 +109,7 @@ fn independent_readers_decode_every_message_of_a_recorded_bag() {
 #[test]
 fn a_torn_bag_is_streamed_and_recovered() {
     let dir = tempfile::tempdir().unwrap();
-    let bag_dir = record(dir.path(), "60");
+    let bag_dir = common::q_htn_bag(dir.path(), "60");
     let full = bag::read(&bag_dir).unwrap();
     assert!(full.complete);
     // What a killed recorder leaves: the file cut in the middle of a chunk.

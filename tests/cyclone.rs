@@ -11,7 +11,7 @@ use std::process::{Command, Output};
 
 use common::*;
 
-/// The loopback-only Cyclone configuration of ROS2-NOTES.md.
+/// Cyclone DDS bound to loopback only: its `lo` interface, no multicast beyond it.
 const CYCLONE_LOOPBACK: &str = r#"<CycloneDDS xmlns="https://cdds.io/config"><Domain Id="any">
   <General><Interfaces><NetworkInterface name="lo"/></Interfaces>
     <AllowMulticast>false</AllowMulticast></General>

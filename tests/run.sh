@@ -32,8 +32,7 @@ fi
 export PERPETUA_PYTHON="$PWD/$venv/bin/python"
 
 # ROS 2 Jazzy's own client stack from PyPI, in a venv of its own: rclpy on
-# rmw_fastrtps_cpp, rosidl and colcon (ROS2-NOTES "Real ROS 2 Jazzy from
-# PyPI"); the wheels are built for CPython 3.11.
+# rmw_fastrtps_cpp, rosidl and colcon; the wheels are built for CPython 3.11.
 jazzy=.venv-jazzy
 if ! cmp -s tests/python/requirements-jazzy.txt "$jazzy/.requirements" 2>/dev/null; then
   echo "tests/run.sh: installing ROS 2 Jazzy (rclpy, rmw_fastrtps_cpp, rosidl, colcon) into $jazzy"

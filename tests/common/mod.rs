@@ -239,3 +239,19 @@ pub fn episodes_without_unobserved(path: &std::path::Path) -> Vec<Vec<String>> {
         .collect();
     std::iter::once(header).chain(lines).map(|row| keep.iter().map(|&i| row[i].clone()).collect()).collect()
 }
+
+/// A q_htn episode of `duration` seconds from the in-process engine,
+/// recorded as a bag under `dir`: its bag directory.
+pub fn q_htn_bag(dir: &std::path::Path, duration: &str) -> PathBuf {
+    let out = Command::new(perpetua())
+        .args(["--duration", duration, "--algorithms", "q_htn", "--quiet", "--set"])
+        .arg("experiment.start_points=[[-2.0, 0.0, 2.0], [-2.0, 1.0, 2.0]]")
+        .arg("--bags")
+        .arg(dir.join("bags"))
+        .arg("--out")
+        .arg(dir.join("results"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    dir.join("bags/q_htn_00")
+}

@@ -266,6 +266,17 @@ impl Scan {
         Ok(())
     }
 
+    /// Damage `what` at `at`, passed over to the next intact chunk: that
+    /// chunk's offset, or `what` back if none follows.
+    fn pass_over(&mut self, bytes: &[u8], at: usize, what: String) -> Result<usize, String> {
+        let Some(next) = next_intact_chunk(bytes, at + 1) else { return Err(what) };
+        self.damage.push(Damage {
+            offset: at as u64,
+            what: format!("{what}; read on from the next intact chunk, at offset {next}"),
+        });
+        Ok(next)
+    }
+
     /// Drops the messages of channels no record defines, as one damage.
     fn resolve_orphans(&mut self) {
         let before = self.messages.len();
@@ -360,15 +371,9 @@ pub fn scan(bytes: &[u8]) -> Result<Scan, String> {
                 };
                 match framing {
                     Ok(()) => at = end,
-                    Err(what) => match next_intact_chunk(bytes, at + 1) {
-                        Some(next) => {
-                            s.damage.push(Damage {
-                                offset: at as u64,
-                                what: format!("{what}; read on from the next intact chunk, at offset {next}"),
-                            });
-                            at = next;
-                        }
-                        None => {
+                    Err(what) => match s.pass_over(bytes, at, what) {
+                        Ok(next) => at = next,
+                        Err(what) => {
                             s.damage.push(Damage { offset: at as u64, what });
                             at = end;
                         }
@@ -378,15 +383,9 @@ pub fn scan(bytes: &[u8]) -> Result<Scan, String> {
             Err(what) => {
                 // Past the last record that frames: a torn end if nothing
                 // intact follows, else damage passed over.
-                match next_intact_chunk(bytes, at + 1) {
-                    Some(next) => {
-                        s.damage.push(Damage {
-                            offset: at as u64,
-                            what: format!("{what}; read on from the next intact chunk, at offset {next}"),
-                        });
-                        at = next;
-                    }
-                    None => {
+                match s.pass_over(bytes, at, what) {
+                    Ok(next) => at = next,
+                    Err(_) => {
                         s.torn_at = Some(at as u64);
                         s.resolve_orphans();
                         return Ok(s);
