@@ -4,7 +4,7 @@ bubble that is available, through the UAV's move action and state topic.
 
     python examples/rclpy_controller.py --uav 1 [--seconds 60]
 
-Run it in place of `uav_controller_1` (README "For ROS 2 Jazzy users"
+Run it in place of `uav_controller_1` (docs/ros2.md
 shows the commands); it prints one JSON line at the end: moves, rewards.
 """
 

@@ -192,7 +192,7 @@ fn a_cyclone_client_sends_a_move_goal_through_the_action_services_and_topics() {
 /// `service_mapping`, so `ros2 param` under rmw_cyclonedds gets no answer.
 /// The call is refused cleanly: the node keeps running. If this test fails
 /// because a reply came, ros2-client has learnt the convention: update the
-/// README's Jazzy section.
+/// docs/ros2.md.
 #[test]
 fn parameter_services_do_not_answer_the_cyclone_convention() {
     let domain = domain(4);
@@ -203,16 +203,16 @@ fn parameter_services_do_not_answer_the_cyclone_convention() {
     assert!(got["poses_after"].as_u64().unwrap() >= 10, "the physics stopped: {got}");
 }
 
-/// The README's `ros2 service call` and `ros2 action send_goal` lines, run
+/// docs/ros2.md's `ros2 service call` and `ros2 action send_goal` lines, run
 /// as those commands would under rmw_cyclonedds against the graph the
-/// README says to start for them: a drift between the guide and the
+/// docs/ros2.md says to start for them: a drift between the guide and the
 /// messages or nodes breaks this test.
 #[test]
 fn the_readmes_ros2_commands_work_against_the_graph() {
     let domain = domain(5);
     let _server = node_process(domain, "action_server", &["-p", "uavs:=1", "-p", "service_mapping:=cyclone"]);
     let _physics = node_process(domain, "physics", &["-p", "starts:=[-2.0, 1.0, 3.0]"]);
-    let readme = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("README.md");
+    let readme = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("docs/ros2.md");
     let got = json(&peer_with(domain, "readme", "0", &[readme.to_str().unwrap()]));
     let lines = got.as_array().unwrap();
     let calls = lines.iter().filter(|l| l["line"].as_str().unwrap().contains("service call")).count();

@@ -157,7 +157,7 @@ fn a_reliable_writer_at_a_steady_rate_sends_no_heartbeat_per_acknowledgement() {
             .expect("a participant on loopback")
     };
     let (writer_side, reader_side) = (participant(), participant());
-    // The physics' pose QoS (README, "Topics"): reliable, volatile, depth 10.
+    // The physics' pose QoS (docs/graph.md, "Topics"): reliable, volatile, depth 10.
     let qos = QosPolicyBuilder::new()
         .reliability(Reliability::Reliable { max_blocking_time: rustdds::Duration::from_millis(100) })
         .history(History::KeepLast { depth: 10 })

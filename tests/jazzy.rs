@@ -1,6 +1,6 @@
 //! ROS 2 Jazzy's own rclpy on rmw_fastrtps_cpp (the PyPI wheels, with
 //! perpetua_msgs built by colcon; tests/run.sh installs both) against the
-//! graph, on loopback: each test does what one `ros2` command of the README
+//! graph, on loopback: each test does what one `ros2` command of docs/ros2.md
 //! does (ros2cli is rclpy underneath) through tests/python/rclpy_peer.py.
 
 mod common;
@@ -53,7 +53,7 @@ fn rclpy(domain: u16, mode: &str, seconds: u32, arg: &str) -> Value {
     })
 }
 
-/// The README's table: every topic, its type and its QoS (depth,
+/// The docs/graph.md's table: every topic, its type and its QoS (depth,
 /// transient-local), as `ros2 topic echo` needs them.
 const TOPICS: [(&str, &str, u32, bool); 18] = [
     ("/clock", "rosgraph_msgs/msg/Clock", 10, false),
@@ -76,7 +76,7 @@ const TOPICS: [(&str, &str, u32, bool); 18] = [
     ("/uav_1/move/_action/feedback", "perpetua_msgs/action/Move_FeedbackMessage", 10, false),
 ];
 
-/// Who publishes what (README's table).
+/// Who publishes what (docs/graph.md's table).
 fn publishers_of(node: &str) -> Vec<&'static str> {
     match node {
         "physics" => ["/clock", "/uav_0/pose", "/uav_1/pose"].to_vec(),
@@ -94,11 +94,11 @@ fn publishers_of(node: &str) -> Vec<&'static str> {
         }
         "uav_controller_0" => vec!["/uav_0/telemetry"],
         "uav_controller_1" => vec!["/uav_1/telemetry"],
-        other => panic!("no node {other} in the README's table"),
+        other => panic!("no node {other} in the docs/graph.md's table"),
     }
 }
 
-/// What each node subscribes to (README, "Subscriptions"; lockstep), sorted.
+/// What each node subscribes to (docs/graph.md, "Subscriptions"; lockstep), sorted.
 fn subscriptions_of(node: &str) -> Vec<&'static str> {
     match node {
         "physics" => vec!["/tick_ack", "/uav_0/setpoint", "/uav_1/setpoint"],
@@ -109,7 +109,7 @@ fn subscriptions_of(node: &str) -> Vec<&'static str> {
         "uav_controller_1" => {
             vec!["/uav_0", "/uav_1", "/uav_1/move/_action/feedback", "/uav_1/move/_action/status"]
         }
-        other => panic!("no node {other} in the README"),
+        other => panic!("no node {other} in docs/graph.md"),
     }
 }
 
@@ -148,7 +148,7 @@ fn ros2_node_list_node_info_and_topic_list_t_see_the_graph_of_the_readme() {
         // every node has its parameter services and /rosout
         assert!(info["services"].get(format!("/{node}/get_parameters")).is_some(), "{node}: {info}");
         assert_eq!(info["publishers"]["/rosout"], Value::from(vec!["rcl_interfaces/msg/Log"]), "{node}");
-        // ros2 node info: its subscriptions, all of them (README, "Subscriptions")
+        // ros2 node info: its subscriptions, all of them (docs/graph.md, "Subscriptions")
         let mut subscribed: Vec<&str> =
             info["subscriptions"].as_object().unwrap().keys().map(|k| k.as_str()).collect();
         subscribed.sort_unstable();
@@ -172,7 +172,7 @@ fn ros2_node_list_node_info_and_topic_list_t_see_the_graph_of_the_readme() {
             "ros2 action list: {server}"
         );
     }
-    // ros2 topic list -t: every topic of the README with its type, and
+    // ros2 topic list -t: every topic of docs/graph.md with its type, and
     // every topic of the graph with one type
     let topics = &got["topics"];
     for (topic, ty, _, _) in TOPICS {

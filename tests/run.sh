@@ -53,7 +53,7 @@ if ! cmp -s tests/python/requirements-jazzy.txt "$jazzy/.requirements" 2>/dev/nu
   cp tests/python/requirements-jazzy.txt "$jazzy/.requirements"
 fi
 
-# msgs/ built by colcon as README "For ROS 2 Jazzy users" tells a Jazzy
+# msgs/ built by colcon as docs/ros2.md tells a Jazzy
 # user, into target/jazzy; again only when msgs/ changes.
 colcon_base="$PWD/target/jazzy"
 msgs_sum=$(cd msgs && find . -path ./rust -prune -o -type f -print | LC_ALL=C sort | xargs sha256sum | sha256sum)

@@ -1,4 +1,4 @@
-"""The examples of README "For RL researchers" run and print their tables."""
+"""The examples of docs/python-environment.md run and print their tables."""
 
 import pathlib
 import subprocess
