@@ -107,7 +107,7 @@ if ! command -v cargo-fuzz >/dev/null; then
   cargo install cargo-fuzz --locked --version 0.13.2 --quiet
 fi
 fuzz_corpus=$(mktemp -d)
-for target in rtps_message cdr_messages bag_scan; do
+for target in rtps_message rtps_receiver cdr_messages bag_scan; do
   cp -r "fuzz/corpus/$target" "$fuzz_corpus/$target"
   # libFuzzer's progress lines only to the end (pipefail keeps its status).
   (cd fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run -O "$target" "$fuzz_corpus/$target" -- \

@@ -3,5 +3,5 @@
 #![no_main]
 
 libfuzzer_sys::fuzz_target!(|datagram: &[u8]| {
-    let _ = rustdds::fuzz_decode_rtps_message(datagram);
+    let _ = rustdds::fuzz::decode_rtps_message(datagram);
 });

@@ -175,12 +175,8 @@
 #[doc(hidden)]
 pub mod log_limited; // perpetua: rate-limited warnings about what the wire brought
 
-/// perpetua: an RTPS message decoded as the receive path decodes each
-/// datagram, for the fuzz targets (perpetua's `fuzz/`): whether it decodes.
 #[doc(hidden)]
-pub fn fuzz_decode_rtps_message(datagram: &[u8]) -> bool {
-  rtps::Message::read_from_buffer(&bytes::Bytes::copy_from_slice(datagram)).is_ok()
-}
+pub mod fuzz; // perpetua: entry points for the fuzz targets of perpetua's fuzz/
 mod polling;
 #[macro_use]
 mod serialization_test;

@@ -308,6 +308,12 @@ impl<E> Timer<E> {
     }
   }
 
+  /// perpetua: every scheduled event, due or not, in deadline order (the
+  /// fuzz harness fires timers without waiting for the clock).
+  pub(crate) fn take_all(&mut self) -> Vec<E> {
+    std::mem::take(&mut self.deadlines).into_values().collect()
+  }
+
   pub(crate) fn next_deadline(&self) -> Option<Instant> {
     self.deadlines.keys().next().map(|(when, _)| *when)
   }

@@ -38,6 +38,9 @@ pub struct UDPSender {
   // sent immediately. Drained on write readiness by `flush_control`.
   // (see src/rtps/nonblocking_transmit_design.md)
   control_queues: RefCell<HashMap<SocketId, ControlQueue>>,
+
+  // perpetua: a sender that discards every datagram (`sending_nothing`).
+  sends_nothing: bool,
 }
 
 impl UDPSender {
@@ -160,9 +163,24 @@ impl UDPSender {
       unicast_socket,
       multicast_sockets,
       control_queues: RefCell::new(HashMap::new()),
+      sends_nothing: false,
     };
     info!("UDPSender::new() --> {sender:?}");
     Ok(sender)
+  }
+
+  /// perpetua: a sender that sends nothing, for the fuzz harness
+  /// (`crate::fuzz`): a fuzzed INFO_REPLY may name any address, and nothing
+  /// fuzzed may reach the network. Its one socket is on 127.0.0.1.
+  pub(crate) fn sending_nothing() -> io::Result<Self> {
+    let unicast_socket = UdpSocket::bind("127.0.0.1:0")?;
+    unicast_socket.set_nonblocking(true)?;
+    Ok(Self {
+      unicast_socket,
+      multicast_sockets: Vec::new(),
+      control_queues: RefCell::new(HashMap::new()),
+      sends_nothing: true,
+    })
   }
 
   #[cfg(test)]
@@ -211,6 +229,9 @@ impl UDPSender {
 
   /// One non-blocking datagram send. Never blocks; classifies the result.
   fn raw_send(&self, id: SocketId, addr: SocketAddr, buffer: &[u8]) -> SendOutcome {
+    if self.sends_nothing {
+      return SendOutcome::Sent;
+    }
     let Some(socket) = self.socket_ref(id) else {
       error!("raw_send: no socket for {id:?}");
       return SendOutcome::Dropped;

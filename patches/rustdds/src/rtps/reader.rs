@@ -518,7 +518,7 @@ impl Reader {
     }
   }
 
-  #[cfg(test)]
+  // perpetua: also the fuzz harness's (crate::fuzz), not only tests'.
   pub(crate) fn matched_writer_add(
     &mut self,
     remote_writer_guid: GUID,

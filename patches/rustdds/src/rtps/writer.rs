@@ -2258,6 +2258,12 @@ impl Writer {
     self.readers.get_mut(&guid)
   }
 
+  /// perpetua: the proxy of a matched remote reader, for tests.
+  #[cfg(test)]
+  pub(crate) fn reader_proxy(&self, guid: &GUID) -> Option<&RtpsReaderProxy> {
+    self.readers.get(guid)
+  }
+
   pub fn topic_name(&self) -> &String {
     &self.my_topic_name
   }
