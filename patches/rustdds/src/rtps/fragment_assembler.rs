@@ -328,6 +328,9 @@ impl FragmentAssembler {
     let frag_size = self.fragment_size;
 
     let sn = datafrag.writer_sn;
+    if !self.reliable && !self.assembly_buffers.contains_key(&sn) {
+      self.make_room_for_newer_sample(datafrag);
+    }
     let writer_in_use = self.assembly_buffers.values().map(|b| b.counted).sum();
     match self.assembly_buffers.entry(sn) {
       Entry::Vacant(v) => {
@@ -399,6 +402,30 @@ impl FragmentAssembler {
         }
       }
       None
+    }
+  }
+
+  // perpetua: a best-effort writer's older samples still in reassembly give
+  // way to a newer one that would pass the budget: nothing will resend their
+  // missing fragments, so they would only hold the budget until the idle
+  // timeout, and every sample of the writer would be refused meanwhile. A
+  // reliable reader keeps its buffers (the writer resends what is refused).
+  fn make_room_for_newer_sample(&mut self, datafrag: &DataFrag) {
+    let Ok(data_size) = usize::try_from(datafrag.data_size) else {
+      return;
+    };
+    if data_size > self.limits.max_sample_size {
+      return;
+    }
+    while let Some((&oldest, _)) = self.assembly_buffers.first_key_value() {
+      let writer_in_use: usize = self.assembly_buffers.values().map(|b| b.counted).sum();
+      let fits = writer_in_use + data_size <= self.limits.per_writer
+        && self.limits.in_use.get() + data_size <= self.limits.per_participant;
+      if fits || oldest > datafrag.writer_sn {
+        return;
+      }
+      debug!("AssemblyBuffer {oldest:?} gives way to {:?}", datafrag.writer_sn);
+      self.assembly_buffers.remove(&oldest);
     }
   }
 
@@ -580,5 +607,46 @@ mod tests {
     assert_eq!(limits.in_use(), 2 * 4096);
     assert!(c.new_datafrag(&frag(1), flags).is_none());
     assert!(c.is_partially_received(SequenceNumber::new(1)));
+  }
+
+  // perpetua: under best effort, a newer sample that would pass the writer's
+  // budget takes the place of the oldest incomplete one, rather than being
+  // refused until the idle timeout; an older sample takes nobody's place.
+  #[test]
+  fn best_effort_reassembly_gives_way_to_newer_samples() {
+    use std::rc::Rc;
+
+    use super::{FragmentAssembler, ReassemblyLimits};
+    use crate::{
+      messages::submessages::submessages::DATAFRAG_Flags,
+      structure::sequence_number::SequenceNumber,
+    };
+
+    let limits = Rc::new(ReassemblyLimits::new(4096));
+    let flags = enumflags2::BitFlags::<DATAFRAG_Flags>::empty();
+    let frag = |sn: i64| {
+      let mut f = datafrag(1, 1, 1024, 4096, vec![0u8; 1024]);
+      f.writer_sn = SequenceNumber::new(sn);
+      f
+    };
+    let mut a = FragmentAssembler::new(1024, false, limits.clone());
+    for sn in [2, 3, 4] {
+      assert!(a.new_datafrag(&frag(sn), flags).is_none());
+    }
+    let partial = |a: &FragmentAssembler| {
+      (1..=5)
+        .filter(|&sn| a.is_partially_received(SequenceNumber::new(sn)))
+        .collect::<Vec<_>>()
+    };
+    assert_eq!(partial(&a), vec![3, 4]);
+    assert_eq!(limits.in_use(), 2 * 4096);
+    assert!(a.new_datafrag(&frag(1), flags).is_none());
+    assert_eq!(partial(&a), vec![3, 4], "an older sample is refused");
+    // A reliable reader's buffers stay; the newer sample is refused.
+    let mut r = FragmentAssembler::new(1024, true, Rc::new(ReassemblyLimits::new(4096)));
+    for sn in [2, 3, 4] {
+      assert!(r.new_datafrag(&frag(sn), flags).is_none());
+    }
+    assert_eq!(partial(&r), vec![2, 3]);
   }
 }
