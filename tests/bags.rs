@@ -61,6 +61,7 @@ fn check(bag_dir: &Path, expected: &str, mode: &str) -> String {
 }
 
 #[test]
+#[cfg_attr(not(feature = "python-peers"), ignore = "needs the Python bag readers: bash tests/run.sh")]
 fn independent_readers_decode_every_message_of_a_recorded_bag() {
     let dir = tempfile::tempdir().unwrap();
     let bag_dir = common::q_htn_bag(dir.path(), "12");
@@ -107,6 +108,7 @@ fn independent_readers_decode_every_message_of_a_recorded_bag() {
 }
 
 #[test]
+#[cfg_attr(not(feature = "python-peers"), ignore = "needs the Python bag readers: bash tests/run.sh")]
 fn a_torn_bag_is_streamed_and_recovered() {
     let dir = tempfile::tempdir().unwrap();
     let bag_dir = common::q_htn_bag(dir.path(), "60");

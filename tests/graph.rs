@@ -265,6 +265,7 @@ fn nodes_started_from_the_params_file_run_an_episode() {
 }
 
 #[test]
+#[cfg_attr(not(feature = "python-peers"), ignore = "needs python3: bash tests/run.sh")]
 fn the_ros_2_launch_file_is_valid_python() {
     let root = env!("CARGO_MANIFEST_DIR");
     let out = std::process::Command::new("python3")
