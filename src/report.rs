@@ -42,7 +42,7 @@ fn algorithm_json(a: &AlgorithmSummary) -> Value {
     Value::Object(m)
 }
 
-/// summary.json (SPEC section 7 and more).
+/// summary.json (docs/metrics.md).
 pub(crate) fn summary_json(
     config: &Config,
     summary: &ExperimentSummary,

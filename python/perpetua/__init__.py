@@ -7,7 +7,7 @@ core, the engine the experiment runs.
     env = perpetua.parallel_env(duration_s=60.0)   # or perpetua.env(): AEC
     observations, infos = env.reset(seed=1)
 
-See docs/python-environment.md and SPEC "The Python environment".
+See docs/python-environment.md.
 """
 
 from . import agents

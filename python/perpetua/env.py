@@ -2,7 +2,7 @@
 
 Both forms drive one Rust engine (``perpetua._core.Core``), the engine the
 experiment runs, with the decisions taken from Python. The semantics are
-SPEC's section "The Python environment"; in short:
+those of docs/python-environment.md; in short:
 
 * agents ``uav_0`` .. ``uav_{n-1}``; actions ``Discrete(6)``: move_left,
   move_right, move_backward, move_forward, move_down, move_up;

@@ -1,8 +1,8 @@
 //! `perpetua._core`: the in-process engine with its decisions taken from
 //! Python (the PettingZoo environment of `python/perpetua`), the built-in
 //! agents for Python to drive, and the Rust experiment's episodes to
-//! compare them with. The semantics are SPEC's section "The Python
-//! environment"; this module only converts between Python and the core.
+//! compare them with. The semantics are those of
+//! docs/python-environment.md; this module only converts between Python and the core.
 
 use std::path::PathBuf;
 
@@ -140,8 +140,7 @@ struct Episode {
     last_decision: Vec<Option<f64>>,
 }
 
-/// The engine with its decisions taken from outside (SPEC, "The Python
-/// environment").
+/// The engine with its decisions taken from outside (docs/python-environment.md).
 #[pyclass(module = "perpetua._core")]
 struct Core {
     config: Config,
@@ -560,7 +559,7 @@ impl BuiltInAgent {
         self.controller.awaiting_result()
     }
 
-    /// The learning telemetry (SPEC section 6).
+    /// The learning telemetry (docs/graph.md).
     fn telemetry<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         telemetry_dict(py, self.controller.telemetry())
     }
@@ -648,7 +647,7 @@ fn experiment<'py>(
 }
 
 /// Two samples of a metric compared as the experiment compares two
-/// algorithms (SPEC section 5): means, sample sds and the two-sided
+/// algorithms (docs/experiment.md): means, sample sds and the two-sided
 /// p-values of Welch's t, Mann-Whitney U and Brown-Forsythe.
 #[pyfunction]
 fn compare<'py>(py: Python<'py>, a: Vec<f64>, b: Vec<f64>) -> PyResult<Bound<'py, PyDict>> {

@@ -1,5 +1,5 @@
 """The Python environment against PettingZoo's and Gymnasium's own checks,
-and its semantics (SPEC "The Python environment")."""
+and its semantics (docs/python-environment.md)."""
 
 import os
 import pathlib

@@ -77,7 +77,7 @@ impl ActionSource {
     }
 }
 
-/// The learning constants (SPEC section 3).
+/// The learning constants (docs/learning.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AgentParams {
@@ -102,7 +102,7 @@ pub struct AgentParams {
 }
 
 impl AgentParams {
-    /// The thesis's values (SPEC section 3), for tests; users get them
+    /// The thesis's values (docs/learning.md), for tests; users get them
     /// from the embedded configuration file.
     pub const fn thesis() -> Self {
         Self {
@@ -150,7 +150,7 @@ pub struct SourceCounts {
     pub no_plan: u64,
 }
 
-/// The learning telemetry of one controller (SPEC section 6).
+/// The learning telemetry of one controller (docs/graph.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Telemetry {
     /// The last decision's eps.

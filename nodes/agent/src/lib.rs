@@ -1,4 +1,4 @@
-//! The UAV agent (SPEC section 3): the state dictionary, Algorithm 1
+//! The UAV agent (docs/learning.md): the state dictionary, Algorithm 1
 //! (Q-learning), Algorithm 2 (Q-learning with planning), the random and
 //! planner-only baselines, and the thesis's HTN domain (foraging,
 //! repulsion) for the general planner of `perpetua-htn`. No I/O, no clock:

@@ -86,7 +86,7 @@ impl Default for ControllerOptions {
 pub struct DecisionRequest {
     /// Simulated time of the decision, s.
     pub t: f64,
-    /// The UAV's state (SPEC section 3).
+    /// The UAV's state (docs/learning.md).
     pub state: UavState,
     /// Its dense index.
     pub state_index: u64,

@@ -32,7 +32,7 @@ pub struct Config {
     pub experiment: ExperimentConfig,
 }
 
-/// What the experiment runs (SPEC section 5).
+/// What the experiment runs (docs/experiment.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentConfig {

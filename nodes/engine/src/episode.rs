@@ -1,7 +1,7 @@
 //! The in-process engine: the protocols of the ROS 2 nodes (physics,
 //! action server, one controller per UAV) wired together by an in-memory
-//! bus and driven on a virtual clock, in lockstep. The tick order of SPEC
-//! section 1 is the protocols' own (the action server's lockstep scan and
+//! bus and driven on a virtual clock, in lockstep. The tick order of docs/world.md
+//! is the protocols' own (the action server's lockstep scan and
 //! the controllers' first-turn rule), the same the node programs follow
 //! over DDS. Deterministic: the same seed gives the same episode, bit for
 //! bit.

@@ -1,4 +1,4 @@
-//! The thesis's experiment (chapter 4, SPEC section 5): every algorithm
+//! The thesis's experiment (chapter 4, docs/experiment.md): every algorithm
 //! over every start set, episodes in parallel, then the summary table and
 //! the tests of the three claims.
 
@@ -317,7 +317,7 @@ pub struct ThesisFigures {
     pub states_visited_mean: (f64, f64),
 }
 
-/// The thesis's numbers (its section 4, as SPEC section 4 quotes them).
+/// The thesis's numbers (its section 4, as docs/experiment.md quotes them).
 pub const THESIS_FIGURES: [ThesisFigures; 2] = [
     ThesisFigures {
         algorithm: Algorithm::Q,

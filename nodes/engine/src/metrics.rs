@@ -1,4 +1,4 @@
-//! What is measured (SPEC section 4), rebuilt from the graph's events: each
+//! What is measured (docs/metrics.md), rebuilt from the graph's events: each
 //! decision's telemetry, each reward event and each UAV's collision count,
 //! sampled at the end of a tick. The in-process engine feeds it from the
 //! protocols' outputs; `--engine dds` feeds it the same events read from

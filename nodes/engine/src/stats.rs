@@ -1,5 +1,5 @@
 //! The statistics of the thesis comparison: descriptive summaries and the
-//! two-sided tests of SPEC section 5 (Welch's t, Mann-Whitney U with the
+//! two-sided tests of docs/experiment.md (Welch's t, Mann-Whitney U with the
 //! normal approximation, tie and continuity corrections, as scipy's
 //! `mannwhitneyu(method="asymptotic")`; Brown-Forsythe, i.e. Levene's test
 //! centred on the median).

@@ -1,6 +1,5 @@
 //! The in-process engine's episodes as bags: the same topics, types,
-//! schemas and sim-time stamps as the DDS graph publishes (SPEC section
-//! 6), at the same rates.
+//! schemas and sim-time stamps as the DDS graph publishes (docs/graph.md), at the same rates.
 
 use std::path::Path;
 

@@ -1,4 +1,5 @@
-//! Simulated UAV physics, the stand-in for Gazebo + PX4 (SPEC section 2).
+//! Simulated UAV physics, the stand-in for Gazebo + PX4 (docs/world.md,
+//! "The physics stand-in").
 //!
 //! Each UAV is a point mass flown by a PI position controller with a
 //! first-order velocity response and Gaussian velocity noise, integrated
@@ -39,7 +40,7 @@ pub struct PhysicsParams {
 }
 
 impl PhysicsParams {
-    /// The thesis stand-in's defaults (SPEC section 2), for tests; users
+    /// The thesis stand-in's defaults (docs/world.md, "The physics stand-in"), for tests; users
     /// get them from the embedded configuration file.
     pub const fn thesis() -> Self {
         Self {

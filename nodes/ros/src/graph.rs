@@ -1,4 +1,4 @@
-//! The graph's QoS (SPEC section 6), as ros2-client profiles; the names
+//! The graph's QoS (docs/graph.md), as ros2-client profiles; the names
 //! and messages are perpetua-graph's.
 //!
 //! | topic | QoS | why |

@@ -1,6 +1,6 @@
 //! Watching an episode from outside the graph, as a ROS 2 tool would: a
 //! participant that subscribes to the telemetry, reward and state topics
-//! and rebuilds the episode's metrics (SPEC section 4) from them, so that
+//! and rebuilds the episode's metrics (docs/metrics.md) from them, so that
 //! `perpetua experiment --engine dds` writes the same outputs as the
 //! in-process engine.
 

@@ -211,7 +211,7 @@ impl ActionServer {
         outcome
     }
 
-    /// The state of `uav` at `t` (SPEC section 3).
+    /// The state of `uav` at `t` (docs/learning.md).
     pub fn state_of(&self, uav: usize, t: f64, positions: &[Point3<f64>]) -> UavState {
         let cells = self.cells(positions);
         UavState {

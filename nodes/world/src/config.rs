@@ -1,4 +1,4 @@
-//! The world's part of the configuration (SPEC section 1); the loader that
+//! The world's part of the configuration (docs/world.md); the loader that
 //! checks it and names bad keys lives in `perpetua-engine`'s `config`.
 
 use serde::{Deserialize, Serialize};
@@ -34,7 +34,7 @@ pub struct WorldConfig {
     pub collision_distance: f64,
 }
 
-/// How the action server judges a move (SPEC section 2).
+/// How the action server judges a move (docs/world.md, "The physics stand-in").
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MoveParams {
     /// A move is complete when the UAV is this close to its target. Metres.

@@ -1,4 +1,4 @@
-//! The laws of the environment (SPEC section 1): pops, relapses and
+//! The laws of the environment (docs/world.md): pops, relapses and
 //! collisions, and the two services that change the bubble registry.
 //! Time comes in as an argument; nothing here reads a clock.
 
@@ -151,7 +151,7 @@ impl World {
     }
 
     /// Applies the laws at time `t` to the UAVs' measured positions, in the
-    /// order of SPEC section 1: collisions, pops, relapses.
+    /// order of docs/world.md: collisions, pops, relapses.
     #[inline]
     pub fn apply_laws(&mut self, t: f64, positions: &[Point3<f64>]) -> LawsOutcome {
         let (collisions, contacts_changed) = self.count_collisions(positions);

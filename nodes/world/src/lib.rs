@@ -1,4 +1,4 @@
-//! The laws of the environment (SPEC section 1) as plain Rust: the grid,
+//! The laws of the environment (docs/world.md) as plain Rust: the grid,
 //! the bubble registry and its proximity index, pops, relapses and
 //! collisions, the UAVs' moves and the thesis's 7-field state. No I/O and no
 //! clock: simulated time and measured positions come in as arguments.

@@ -620,7 +620,7 @@ impl ActionServerProtocol {
     /// Finishes the moves that end at this tick, in UAV order; acknowledges
     /// the tick when it may; publishes what is due. In lockstep the scan
     /// pauses after each ended move until that UAV has its next goal, as
-    /// the in-process order of SPEC section 1 has it: UAV 1 decides knowing
+    /// the in-process order of docs/world.md has it: UAV 1 decides knowing
     /// UAV 0's new target, UAV 0 while UAV 1 still flies.
     fn advance(&mut self) {
         self.publish_due();

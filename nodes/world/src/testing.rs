@@ -3,7 +3,7 @@
 use crate::config::{BubbleSpec, MoveParams, WorldConfig};
 use crate::grid::Grid;
 
-/// The thesis's world (SPEC section 1), written out for tests; the
+/// The thesis's world (docs/world.md), written out for tests; the
 /// defaults users get are the embedded `launch_scripts/worlds/thesis.toml`,
 /// which the engine's tests compare with this.
 pub fn thesis_world() -> WorldConfig {
@@ -22,7 +22,7 @@ pub fn thesis_world() -> WorldConfig {
     }
 }
 
-/// The thesis's move judgement (SPEC section 2).
+/// The thesis's move judgement (docs/world.md, "The physics stand-in").
 pub fn thesis_moves() -> MoveParams {
     MoveParams { waypoint_tolerance: 0.1, move_timeout_s: 10.0 }
 }
