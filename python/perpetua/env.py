@@ -1,8 +1,9 @@
 """The perpetual sparse reward problem as PettingZoo environments.
 
-Both forms drive one Rust engine (``perpetua._core.Core``), the engine the
-experiment runs, with the decisions taken from Python. The semantics are
-those of docs/python-environment.md; in short:
+Both forms drive one Rust environment (``perpetua._core.Core``, the crate
+perpetua-env in nodes/env, where the semantics and their tests live) over
+the engine the experiment runs, with the decisions taken from Python. The
+semantics are those of docs/python-environment.md; in short:
 
 * agents ``uav_0`` .. ``uav_{n-1}``; actions ``Discrete(6)``: move_left,
   move_right, move_backward, move_forward, move_down, move_up;
@@ -190,6 +191,10 @@ class PerpetuaParallelEnv(ParallelEnv):
                 continue
             chosen.append((self._ids[agent], self._action_index(agent, action)))
         self._core.step(chosen)
+        return self._stepped()
+
+    def _stepped(self):
+        """What a step returns, once the core has run it."""
         observations, rewards, over, infos = self._view()
         terminations = dict.fromkeys(self.agents, False)
         truncations = dict.fromkeys(self.agents, over)
@@ -277,9 +282,7 @@ class PerpetuaAECEnv(AECEnv):
         self._cumulative_rewards = dict.fromkeys(self.agents, 0.0)
         self.terminations = dict.fromkeys(self.agents, False)
         self.truncations = dict.fromkeys(self.agents, False)
-        self._actions: dict[str, int] = {}
-        self._to_act = [a for a in self.agents if infos[a]["acts"]]
-        self.agent_selection = self._to_act[0]
+        self.agent_selection = self._selected()
 
     def observe(self, agent: str):
         return self._observations[agent]
@@ -295,29 +298,28 @@ class PerpetuaAECEnv(AECEnv):
             return
         if action is None:
             raise ValueError(f"{agent} acts now; give it an action (None is only for an agent whose episode is over)")
-        action = self._parallel._action_index(agent, action)
-        self._parallel.core.check_action(self._parallel._ids[agent], action)
+        # Whose turn it is and when the world runs: perpetua_env::Env::act.
+        ran = self._parallel.core.act(self._parallel._action_index(agent, action))
         self._cumulative_rewards[agent] = 0.0
-        self._actions[agent] = action
-        self._to_act.pop(0)
-        if self._to_act:
-            self.agent_selection = self._to_act[0]
+        if not ran:
+            self.agent_selection = self._selected()
             self._clear_rewards()
             return
-        observations, rewards, terminations, truncations, infos = self._parallel.step(self._actions)
-        self._actions = {}
+        observations, rewards, terminations, truncations, infos = self._parallel._stepped()
         self._observations = observations
         self.rewards = {a: rewards[a] for a in self.agents}
         self.terminations = {a: terminations[a] for a in self.agents}
         self.truncations = {a: truncations[a] for a in self.agents}
         self.infos = {a: infos[a] for a in self.agents}
         if any(self.truncations.values()):
-            self._to_act = []
             self.agent_selection = self.agents[0]
         else:
-            self._to_act = [a for a in self.agents if infos[a]["acts"]]
-            self.agent_selection = self._to_act[0]
+            self.agent_selection = self._selected()
         self._accumulate_rewards()
+
+    def _selected(self) -> str:
+        """The agent whose action is awaited (perpetua_env::Env::select)."""
+        return self.possible_agents[self._parallel.core.select()]
 
     def close(self):
         pass

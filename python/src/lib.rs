@@ -8,15 +8,13 @@ use std::path::PathBuf;
 
 use perpetua_agent::{Algorithm, Controller, SourceCounts, Telemetry};
 use perpetua_engine::config::Config;
-use perpetua_engine::episode::{EpisodeResult, NoObserver};
-use perpetua_engine::seeds::{splitmix64, stream_seed_labelled, Component};
-use perpetua_engine::{episode_specs, run_episodes, Engine};
-use perpetua_world::{moves_text, Cell, Direction, Move, OtherUav, StateSpace, TimeReward, UavState};
+use perpetua_engine::episode::EpisodeResult;
+use perpetua_engine::{episode_specs, run_episodes};
+use perpetua_env::{Env, EnvError};
+use perpetua_world::{Cell, Direction, Move, OtherUav, TimeReward, UavState};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 /// A way-point as Python sees it: `(ix, iy, iz)`.
 type PyCell = (i32, i32, i32);
@@ -30,17 +28,6 @@ type UavView = (Vec<i64>, u64, Vec<i8>, f64, Vec<PyOther>);
 
 fn py_cell(c: Cell) -> PyCell {
     (c.ix, c.iy, c.iz)
-}
-
-/// The observation's fields: way-point, one time reward per bubble, the
-/// direction of the adjacent other UAV.
-fn fields(s: &UavState) -> Vec<i64> {
-    let mut f = vec![i64::from(s.waypoint.ix), i64::from(s.waypoint.iy), i64::from(s.waypoint.iz)];
-    // each time reward as its digit of the dense index: 0 recently popped,
-    // 1 popped a while ago, 2 available (the thesis's values 0, 2, 3)
-    f.extend(s.time_rewards.iter().map(|&t| t.code() as i64));
-    f.push(i64::from(s.direction.value()));
-    f
 }
 
 fn state_of_fields(f: &[i64], bubbles: usize) -> PyResult<UavState> {
@@ -121,85 +108,21 @@ fn load_config(
         .map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-/// One episode of the environment.
-struct Episode {
-    engine: Engine,
-    seed: u64,
-    starts: Vec<Cell>,
-    /// The UAVs whose decisions are awaited, in id order.
-    acting: Vec<usize>,
-    /// Bubbles credited to each UAV by the end of the last step.
-    pops: Vec<u32>,
-    /// Credited in the last step, as the step's rewards give them.
-    rewards: Vec<u32>,
-    /// Credited before the UAV's first decision: held for the step after
-    /// it, so that every reward follows an action (the thesis's server
-    /// counts them in the first move's reward).
-    held: Vec<u32>,
-    /// Simulated time of each UAV's last decision.
-    last_decision: Vec<Option<f64>>,
+/// A Rust error of the environment as Python's: a bad argument is a
+/// ValueError, a call the episode does not allow a RuntimeError (the
+/// Python side raises its ResetNeeded first).
+fn py_err(e: EnvError) -> PyErr {
+    match e {
+        EnvError::Invalid(m) => PyValueError::new_err(m),
+        EnvError::ResetNeeded(m) => PyRuntimeError::new_err(m),
+    }
 }
 
-/// The engine with its decisions taken from outside (docs/python-environment.md).
+/// The environment (perpetua_env::Env: its semantics and their tests live
+/// there), its values converted for Python.
 #[pyclass(module = "perpetua._core")]
 struct Core {
-    config: Config,
-    space: StateSpace,
-    seed_label: String,
-    next_seed: u64,
-    episode: Option<Episode>,
-}
-
-impl Core {
-    fn episode(&self) -> PyResult<&Episode> {
-        self.episode.as_ref().ok_or_else(|| PyRuntimeError::new_err("call reset() before anything else"))
-    }
-
-    fn uav(&self, uav: usize) -> PyResult<()> {
-        let n = self.config.experiment.uavs;
-        if uav < n {
-            Ok(())
-        } else {
-            Err(PyValueError::new_err(format!(
-                "there is no uav_{uav}; the agents are uav_0 to uav_{}",
-                n - 1
-            )))
-        }
-    }
-
-    fn starts(&self, starts: Vec<Vec<i64>>) -> PyResult<Vec<Cell>> {
-        let n = self.config.experiment.uavs;
-        let grid = &self.config.world.grid;
-        if starts.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "options['starts'] has {} way-points; it needs one per UAV ({n})",
-                starts.len()
-            )));
-        }
-        let mut cells: Vec<Cell> = Vec::with_capacity(n);
-        for (u, s) in starts.iter().enumerate() {
-            let cell = match s[..] {
-                [x, y, z] => {
-                    let i = |v: i64| i32::try_from(v).unwrap_or(i32::MAX);
-                    Some(Cell::new(i(x), i(y), i(z))).filter(|&c| grid.contains(c))
-                }
-                _ => None,
-            };
-            let [nx, ny, nz] = grid.size;
-            let c = cell.ok_or_else(|| {
-                PyValueError::new_err(format!(
-                    "options['starts'][{u}] = {s:?} is not a way-point; give [ix, iy, iz] with 0 <= ix < {nx}, 0 <= iy < {ny}, 0 <= iz < {nz}"
-                ))
-            })?;
-            if cells.contains(&c) {
-                return Err(PyValueError::new_err(format!(
-                    "options['starts'][{u}] = {s:?} is taken by an earlier UAV; starts must be distinct"
-                )));
-            }
-            cells.push(c);
-        }
-        Ok(cells)
-    }
+    env: Env,
 }
 
 #[pymethods]
@@ -212,34 +135,32 @@ impl Core {
         set: Option<Vec<String>>,
         seed_label: String,
     ) -> PyResult<Self> {
-        let config = load_config(world_file, config, set)?;
-        let space = StateSpace::new(&config.world.grid, config.world.bubbles.len()).expect("checked");
-        Ok(Self { next_seed: config.seed, config, space, seed_label, episode: None })
+        Ok(Self { env: Env::new(load_config(world_file, config, set)?, &seed_label) })
     }
 
     /// UAVs (agents).
     #[getter]
     fn uavs(&self) -> usize {
-        self.config.experiment.uavs
+        self.env.uavs()
     }
 
     /// Way-points along x, y and z.
     #[getter]
     fn grid_size(&self) -> (u32, u32, u32) {
-        let [x, y, z] = self.config.world.grid.size;
+        let [x, y, z] = self.env.config().world.grid.size;
         (x, y, z)
     }
 
     /// Bubble names, in state order.
     #[getter]
     fn bubbles(&self) -> Vec<String> {
-        self.config.world.bubbles.iter().map(|b| b.name.clone()).collect()
+        self.env.config().world.bubbles.iter().map(|b| b.name.clone()).collect()
     }
 
     /// Number of states (the dense index runs below it).
     #[getter]
     fn state_count(&self) -> u64 {
-        self.space.size()
+        self.env.space().size()
     }
 
     /// The moves, in action order.
@@ -251,207 +172,97 @@ impl Core {
     /// Episode length, simulated seconds.
     #[getter]
     fn duration_s(&self) -> f64 {
-        self.config.duration_s
+        self.env.config().duration_s
     }
 
     /// The configuration's seed: the first reset's without one.
     #[getter]
     fn seed(&self) -> u64 {
-        self.config.seed
+        self.env.config().seed
     }
 
     /// The name hashed into the seeds in place of an algorithm's.
     #[getter]
     fn seed_label(&self) -> &str {
-        &self.seed_label
+        self.env.seed_label()
     }
 
     /// The experiment's start sets, as way-points.
     #[getter]
     fn start_sets(&self) -> Vec<Vec<PyCell>> {
-        self.config.start_sets().into_iter().map(|s| s.into_iter().map(py_cell).collect()).collect()
+        self.env.config().start_sets().into_iter().map(|s| s.into_iter().map(py_cell).collect()).collect()
     }
 
     /// The configuration in force, as a world file would give it.
     fn config_toml(&self) -> PyResult<String> {
-        toml::to_string(&self.config).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+        toml::to_string(self.env.config()).map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
 
-    /// Starts an episode seeded with `seed` (else the next of the seeds
-    /// that follow the last one given, the configuration's first), from
-    /// `starts` (else a start set of the configuration drawn with the
-    /// seed), and runs it to the first decision. Returns the seed.
+    /// Env::reset.
     #[pyo3(signature = (seed=None, starts=None))]
     fn reset(&mut self, seed: Option<u64>, starts: Option<Vec<Vec<i64>>>) -> PyResult<u64> {
-        let seed = seed.unwrap_or(self.next_seed);
-        self.next_seed = splitmix64(seed);
-        let starts = match starts {
-            Some(s) => self.starts(s)?,
-            None => {
-                let mut sets = self.config.start_sets();
-                let mut draw = ChaCha8Rng::seed_from_u64(splitmix64(seed ^ 0x3_0000_0000));
-                let i = draw.random_range(0..sets.len());
-                sets.swap_remove(i)
-            }
-        };
-        let n = starts.len();
-        let mut engine = Engine::external(&self.config, starts.clone(), &self.seed_label);
-        let acting = engine.advance(&mut NoObserver);
-        self.episode = Some(Episode {
-            engine,
-            seed,
-            starts,
-            acting,
-            pops: vec![0; n],
-            rewards: vec![0; n],
-            held: vec![0; n],
-            last_decision: vec![None; n],
-        });
-        Ok(seed)
+        self.env.reset(seed, starts.as_deref()).map_err(py_err)
     }
 
-    /// Checks `action` for `uav`: an error names the agent and its legal
-    /// moves. Fine for an agent that does not act (its action is ignored).
+    /// Env::check_action.
     fn check_action(&self, uav: usize, action: i64) -> PyResult<()> {
-        self.uav(uav)?;
-        let e = self.episode()?;
-        let Some(request) = e.engine.controller_protocol(uav).decision_request() else { return Ok(()) };
-        let from = request.state.waypoint;
-        let legal = || moves_text(e.engine.controller_protocol(uav).legal_moves(from));
-        let mv = usize::try_from(action).ok().and_then(|a| Move::ALL.get(a)).ok_or_else(|| {
-            PyValueError::new_err(format!(
-                "uav_{uav}: action {action} is outside the action space Discrete(6) ({}); legal moves at way-point ({} {} {}): {}",
-                moves_text(Move::ALL.into_iter()),
-                from.ix,
-                from.iy,
-                from.iz,
-                legal()
-            ))
-        })?;
-        if e.engine.controller_protocol(uav).legal_moves(from).any(|m| m == *mv) {
-            Ok(())
-        } else {
-            Err(PyValueError::new_err(format!(
-                "uav_{uav}: action {action} ({}) leaves the grid from way-point ({} {} {}); the action mask allows {}",
-                mv.name(),
-                from.ix,
-                from.iy,
-                from.iz,
-                legal()
-            )))
-        }
+        self.env.check_action(uav, action).map_err(py_err)
     }
 
-    /// One step: `actions` maps UAV ids to actions; every acting UAV needs
-    /// one, the others' are ignored. Runs until a decision is awaited or
-    /// the episode ends.
+    /// Env::step.
     fn step(&mut self, actions: Vec<(usize, i64)>) -> PyResult<()> {
-        let e = self.episode()?;
-        if e.engine.finished() {
-            return Err(PyRuntimeError::new_err(format!(
-                "the episode ended at t = {} s (truncated); call reset()",
-                e.engine.time()
-            )));
-        }
-        for &(u, a) in &actions {
-            self.check_action(u, a)?;
-        }
-        for &u in &e.acting {
-            if !actions.iter().any(|&(v, _)| v == u) {
-                let r = e.engine.controller_protocol(u).decision_request().expect("acting");
-                let from = r.state.waypoint;
-                return Err(PyValueError::new_err(format!(
-                    "uav_{u} acts this step and has no action; legal moves at way-point ({} {} {}): {}",
-                    from.ix,
-                    from.iy,
-                    from.iz,
-                    moves_text(e.engine.controller_protocol(u).legal_moves(from))
-                )));
-            }
-        }
-        let e = self.episode.as_mut().expect("checked");
-        for (u, a) in actions {
-            if let Some(r) = e.engine.controller_protocol(u).decision_request() {
-                e.last_decision[u] = Some(r.t);
-                let mv = Move::ALL[usize::try_from(a).expect("checked")];
-                e.engine.decide(u, mv).map_err(PyValueError::new_err)?;
-            }
-        }
-        e.acting = e.engine.advance(&mut NoObserver);
-        let pops = e.engine.server().core().pops();
-        for (u, r) in e.rewards.iter_mut().enumerate() {
-            let credited = pops[u] - e.pops[u];
-            if e.last_decision[u].is_some() {
-                *r = credited + std::mem::take(&mut e.held[u]);
-            } else {
-                *r = 0;
-                e.held[u] += credited;
-            }
-        }
-        e.pops.copy_from_slice(pops);
-        Ok(())
+        self.env.step(&actions).map_err(py_err)
+    }
+
+    /// Env::select: the UAV whose action the turn-based form awaits.
+    fn select(&self) -> PyResult<Option<usize>> {
+        self.env.select().map_err(py_err)
+    }
+
+    /// Env::act: the selected UAV's action; whether the world ran.
+    fn act(&mut self, action: i64) -> PyResult<bool> {
+        self.env.act(action).map_err(py_err)
     }
 
     /// The UAVs whose decisions are awaited, in id order.
     fn acting(&self) -> PyResult<Vec<usize>> {
-        Ok(self.episode()?.acting.clone())
+        Ok(self.env.acting().map_err(py_err)?.to_vec())
     }
 
     /// Simulated time, s.
     fn time(&self) -> PyResult<f64> {
-        Ok(self.episode()?.engine.time())
+        self.env.time().map_err(py_err)
     }
 
     /// Whether the episode has run its duration.
     fn finished(&self) -> PyResult<bool> {
-        Ok(self.episode()?.engine.finished())
+        self.env.finished().map_err(py_err)
     }
 
-    /// Bubbles credited to each UAV in the last step; those credited
-    /// before a UAV's first decision (at t = 0) come in the step after it.
+    /// Env::rewards.
     fn rewards(&self) -> PyResult<Vec<u32>> {
-        Ok(self.episode()?.rewards.clone())
+        Ok(self.env.rewards().map_err(py_err)?.to_vec())
     }
 
     /// Bubbles credited to each UAV so far.
     fn pops(&self) -> PyResult<Vec<u32>> {
-        Ok(self.episode()?.engine.server().core().pops().to_vec())
+        Ok(self.env.pops().map_err(py_err)?.to_vec())
     }
 
     /// Collision events so far.
     fn collisions(&self) -> PyResult<u64> {
-        let c = self.episode()?.engine.server().core().world().uav_collisions();
-        Ok(c.iter().map(|&c| u64::from(c)).sum::<u64>() / 2)
+        self.env.collisions().map_err(py_err)
     }
 
-    /// Simulated time since `uav`'s last decision (since t = 0 before its
-    /// first).
+    /// Env::tau.
     fn tau(&self, uav: usize) -> PyResult<f64> {
-        self.uav(uav)?;
-        let e = self.episode()?;
-        Ok(e.engine.time() - e.last_decision[uav].unwrap_or(0.0))
+        self.env.tau(uav).map_err(py_err)
     }
 
-    /// `uav`'s observation: the state's fields, its dense index and the
-    /// action mask (the moves that stay on the grid). For an acting UAV,
-    /// the state its decision is made in; for the others, their latest.
+    /// Env::observe: the state's fields, its dense index, the action mask.
     fn observe(&self, uav: usize) -> PyResult<(Vec<i64>, u64, Vec<i8>)> {
-        self.uav(uav)?;
-        let e = self.episode()?;
-        let protocol = e.engine.controller_protocol(uav);
-        let (state, index) = match protocol.decision_request() {
-            Some(r) => (r.state.clone(), r.state_index),
-            None => {
-                let update =
-                    e.engine.server().state_update(uav).expect("every UAV's state is published at t = 0");
-                (self.space.state(update.state_index), update.state_index)
-            }
-        };
-        let mut mask = vec![0i8; Move::ALL.len()];
-        for m in protocol.legal_moves(state.waypoint) {
-            mask[m.index()] = 1;
-        }
-        Ok((fields(&state), index, mask))
+        let o = self.env.observe(uav).map_err(py_err)?;
+        Ok((o.fields, o.state_index, o.action_mask))
     }
 
     /// Everything a step returns, in one call: (time, finished, acting
@@ -459,45 +270,35 @@ impl Core {
     /// and action mask, its tau and its others).
     #[allow(clippy::type_complexity)]
     fn view(&self) -> PyResult<(f64, bool, Vec<usize>, Vec<u32>, Vec<UavView>)> {
-        let e = self.episode()?;
-        let uavs = (0..self.config.experiment.uavs)
+        let uavs = (0..self.env.uavs())
             .map(|u| {
                 let (fields, index, mask) = self.observe(u)?;
                 Ok((fields, index, mask, self.tau(u)?, self.others(u)?))
             })
             .collect::<PyResult<_>>()?;
-        Ok((e.engine.time(), e.engine.finished(), e.acting.clone(), e.rewards.clone(), uavs))
+        Ok((self.time()?, self.finished()?, self.acting()?, self.rewards()?, uavs))
     }
 
     /// What `uav`'s planner knows of every other UAV: (id, way-point,
     /// move target or None).
     fn others(&self, uav: usize) -> PyResult<Vec<PyOther>> {
-        self.uav(uav)?;
-        let e = self.episode()?;
-        let others = match e.engine.controller_protocol(uav).decision_request() {
-            Some(r) => r.others.clone(),
-            None => e.engine.server().core().others(uav, e.engine.physics().positions()),
-        };
+        let others = self.env.others(uav).map_err(py_err)?;
         Ok(others.iter().map(|o| (o.uav, py_cell(o.waypoint), o.target.map(py_cell))).collect())
     }
 
     /// The episode's seed.
     fn episode_seed(&self) -> PyResult<u64> {
-        Ok(self.episode()?.seed)
+        self.env.episode_seed().map_err(py_err)
     }
 
     /// The episode's start way-points.
     fn episode_starts(&self) -> PyResult<Vec<PyCell>> {
-        Ok(self.episode()?.starts.iter().map(|&c| py_cell(c)).collect())
+        Ok(self.env.episode_starts().map_err(py_err)?.iter().map(|&c| py_cell(c)).collect())
     }
 
-    /// The seed of `uav`'s agent stream in this episode, derived as the
-    /// experiment derives it (with the seed label for the algorithm).
+    /// Env::agent_seed.
     fn agent_seed(&self, uav: usize) -> PyResult<u64> {
-        self.uav(uav)?;
-        let e = self.episode()?;
-        let grid = &self.config.world.grid;
-        Ok(stream_seed_labelled(e.seed, &self.seed_label, grid, &e.starts, Component::Agent(uav)))
+        self.env.agent_seed(uav).map_err(py_err)
     }
 }
 
@@ -521,7 +322,7 @@ impl BuiltInAgent {
     fn new(core: &Core, uav: usize, algorithm_name: &str) -> PyResult<Self> {
         let algorithm = algorithm(algorithm_name)?;
         let seed = core.agent_seed(uav)?;
-        let c = &core.config;
+        let c = core.env.config();
         Ok(Self {
             controller: Controller::new(uav, algorithm, c.agent, &c.world, seed),
             bubbles: c.world.bubbles.len(),
