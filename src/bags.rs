@@ -67,7 +67,7 @@ pub(crate) fn record(args: &RecordArgs) -> anyhow::Result<()> {
     let dir = args.out.clone().unwrap_or_else(|| default_bag_dir("record"));
     let stop = perpetua_ros::bag_nodes::stop_on_signals()?;
     eprintln!("perpetua record: recording into {}; SIGINT or SIGTERM finishes the bag", dir.display());
-    let summary = perpetua_ros::bag_nodes::record(&dir, args.uavs, args.topics.as_deref(), &stop)?;
+    let summary = perpetua_ros::bag_nodes::record(&dir, args.uavs, args.topics.as_deref(), stop)?;
     let total: u64 = summary.counts.iter().sum();
     eprintln!("perpetua record: {total} messages in {}", dir.display());
     Ok(())
@@ -75,6 +75,8 @@ pub(crate) fn record(args: &RecordArgs) -> anyhow::Result<()> {
 
 pub(crate) fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     perpetua_ros::runtime::exit_on_panic();
+    // Ctrl-C ends the replay's waits, and the replay, cleanly.
+    perpetua_ros::bag_nodes::stop_on_signals()?;
     let sent = perpetua_ros::bag_nodes::replay(&args.bag, args.rate, args.topics.as_deref(), args.clock)?;
     eprintln!("perpetua replay: published {sent} messages");
     Ok(())

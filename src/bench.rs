@@ -363,11 +363,9 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
         let row_stamps = CheckpointDir::new("bench-hops")?;
         let mut nodes =
             spawn_stamping(&node_commands(&episode), Some(domain), true, Some(row_stamps.path()))?;
-        let outcome = supervise(&mut nodes, &stop, false, || {
-            watcher.poll();
-        });
+        let outcome = supervise(&mut nodes, stop, false, &mut watcher);
         let ended = Instant::now();
-        watcher.drain(std::time::Duration::from_millis(300), std::time::Duration::from_secs(3));
+        watcher.drain(std::time::Duration::from_millis(300), std::time::Duration::from_secs(3))?;
         stop_all(&mut nodes);
         if !outcome? {
             return Ok(());
@@ -417,7 +415,7 @@ fn dds(config: &Config, args: &BenchArgs) -> anyhow::Result<()> {
     println!("| physics | action_server, % of a core | physics, % of a core |");
     println!("|---|---|---|");
     for pacing in [Pacing::RealTime(1.0), Pacing::Lockstep] {
-        let (server, physics) = idle_cpu(config, args, &world_file, domain, pacing, &stop)?;
+        let (server, physics) = idle_cpu(config, args, &world_file, domain, pacing, stop)?;
         let label = match pacing {
             Pacing::Lockstep => "lockstep, waiting for a goal at tick 0",
             _ => "real-time factor 1, ticking",

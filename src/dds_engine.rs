@@ -37,7 +37,7 @@ pub(crate) fn run(
         while failure.lock().unwrap().is_none() {
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(spec) = specs.get(i) else { break };
-            match run_episode(config, &world_file, &sets, spec, i, base, respawn, &stop) {
+            match run_episode(config, &world_file, &sets, spec, i, base, respawn, stop) {
                 Ok(result) => {
                     on_done(&result);
                     results.lock().unwrap()[i] = Some(result);
@@ -88,11 +88,9 @@ fn run_episode(
         checkpoints: Some(checkpoints.path()),
     };
     let mut nodes = spawn(&node_commands(&episode), Some(domain), true)?;
-    let outcome = supervise(&mut nodes, stop, respawn, || {
-        watcher.poll();
-    });
+    let outcome = supervise(&mut nodes, stop, respawn, &mut watcher);
     // The last decisions' telemetry is on its way.
-    watcher.drain(Duration::from_millis(300), Duration::from_secs(3));
+    watcher.drain(Duration::from_millis(300), Duration::from_secs(3))?;
     stop_all(&mut nodes);
     if !outcome.map_err(|e| anyhow!("episode {} ({}): {e}", i, spec.algorithm))? {
         return Err(anyhow!("stopped by Ctrl-C"));

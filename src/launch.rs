@@ -3,16 +3,19 @@
 //! down cleanly at the end of `--duration` or on Ctrl-C, and the node that
 //! died named if one does.
 
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _};
 use clap::Args;
 use perpetua_agent::Algorithm;
 use perpetua_engine::seeds::{stream_seed, Component};
+use perpetua_ros::observer::EpisodeWatcher;
+use perpetua_ros::wait::{self, Events};
 
 use crate::ConfigArgs;
 
@@ -95,7 +98,14 @@ struct RecorderCommand {
     uavs: usize,
     /// The bags it was started into, the first first.
     bags: Vec<PathBuf>,
+    /// The read end of the pipe on which the recorder last started says it
+    /// is ready (`perpetua_ros::bag_nodes::READY_FD_ENV`).
+    ready: Option<OwnedFd>,
 }
+
+/// How long launch waits for the recorder to be ready before it starts the
+/// nodes regardless.
+const RECORDER_READY_WAIT: Duration = Duration::from_secs(10);
 
 impl RecorderCommand {
     fn spawn(&mut self) -> anyhow::Result<Child> {
@@ -111,12 +121,73 @@ impl RecorderCommand {
         let mut cmd = Command::new(exe);
         cmd.arg("record").arg("--out").arg(&bag).arg("--uavs").arg(self.uavs.to_string());
         perpetua::die_with_parent(&mut cmd);
+        let (read, write) = pipe().context("making the recorder's ready pipe")?;
+        let write_fd = write.as_raw_fd();
+        // SAFETY: fcntl is async-signal-safe, as a function run between
+        // fork and exec must be. Only the recorder's copy of the write end
+        // is kept across exec: the other children never get it.
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::fcntl(write_fd, libc::F_SETFD, 0) == 0 {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
+        cmd.env(perpetua_ros::bag_nodes::READY_FD_ENV, write_fd.to_string());
         let child = cmd.spawn().context("starting the recorder")?;
+        drop(write);
+        self.ready = Some(read);
         if !self.bags.is_empty() {
             eprintln!("perpetua launch: the recorder records on into {}", bag.display());
         }
         self.bags.push(bag);
         Ok(child)
+    }
+}
+
+/// A pipe, both ends closed on exec: (read, write).
+fn pipe() -> std::io::Result<(OwnedFd, OwnedFd)> {
+    let mut fds = [0 as RawFd; 2];
+    // SAFETY: pipe2 fills two new descriptors, owned by nobody else.
+    if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: as above.
+    Ok(unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) })
+}
+
+/// Waits until the recorder says it is ready (its readers exist, so that
+/// the nodes' writers find them as they find each other), it ends (an
+/// error with its status), a stop is requested (false) or
+/// [`RECORDER_READY_WAIT`] passes.
+fn wait_until_ready(recorder: &mut Child, ready: OwnedFd) -> anyhow::Result<bool> {
+    use std::io::Read as _;
+    let mut events = Events::new().context("waiting for the recorder")?;
+    events.watch_fd(ready.as_raw_fd(), 0).context("waiting for the recorder")?;
+    let deadline = Instant::now() + RECORDER_READY_WAIT;
+    let woke = events.wait(Some(deadline))?;
+    if woke.contains(&wait::STOP) {
+        return Ok(false);
+    }
+    if woke.is_empty() {
+        eprintln!(
+            "perpetua launch: the recorder is not ready after {} s; starting the nodes",
+            RECORDER_READY_WAIT.as_secs()
+        );
+        return Ok(true);
+    }
+    // A line, or the end of the pipe: the recorder has ended (a process's
+    // files close before its exit status is there to be read).
+    let mut said = [0u8; 6];
+    let n = std::fs::File::from(ready).read(&mut said).unwrap_or(0);
+    if n > 0 && said.starts_with(b"ready") {
+        return Ok(true);
+    }
+    match wait::exit_by(recorder, Instant::now() + Duration::from_secs(5))? {
+        Some(status) => bail!("the recorder ended with {} before it was ready", describe(status)),
+        None => bail!("the recorder closed its ready pipe without a word and did not end"),
     }
 }
 
@@ -253,13 +324,9 @@ pub(crate) fn stop_all(nodes: &mut [Running]) {
     }
     let deadline = Instant::now() + Duration::from_secs(5);
     for n in nodes.iter_mut() {
-        while let Ok(None) = n.child.try_wait() {
-            if Instant::now() > deadline {
-                let _ = n.child.kill();
-                let _ = n.child.wait();
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        if !matches!(wait::exit_by(&mut n.child, deadline), Ok(Some(_))) {
+            let _ = n.child.kill();
+            let _ = n.child.wait();
         }
     }
 }
@@ -422,21 +489,52 @@ pub(crate) fn spawn_stamping(
 const RESPAWN_LIMIT: usize = 20;
 const RESPAWN_WINDOW: Duration = Duration::from_secs(10);
 
+/// What [`supervise`] waits on besides the children's exits: an episode
+/// watcher's samples, or nothing more (a bare [`Events`]).
+pub(crate) trait Watch {
+    /// The poll the children's exits are added to.
+    fn events(&mut self) -> &mut Events;
+    /// Takes what woke the poll, other than an exit or a stop.
+    fn on_events(&mut self) {}
+}
+
+impl Watch for Events {
+    fn events(&mut self) -> &mut Events {
+        self
+    }
+}
+
+impl Watch for EpisodeWatcher {
+    fn events(&mut self) -> &mut Events {
+        EpisodeWatcher::events(self)
+    }
+
+    fn on_events(&mut self) {
+        self.poll();
+    }
+}
+
 /// Waits until the physics ends its episode (`Ok`), a node dies (`Err`
 /// naming it; with `respawn`, it is started again instead, unless it keeps
-/// dying), or `stop` is set; `tick` runs every few milliseconds.
+/// dying), or `stop` is set; `watch` takes its events as they come. `stop`
+/// is the flag of [`stop_flag`]: the requests that set it wake the wait.
 pub(crate) fn supervise(
     nodes: &mut [Running],
     stop: &AtomicBool,
     respawn: bool,
-    mut tick: impl FnMut(),
+    watch: &mut impl Watch,
 ) -> anyhow::Result<bool> {
+    // A child's exit wakes the wait with its index as the token.
+    let mut exits = Vec::with_capacity(nodes.len());
+    for (i, n) in nodes.iter().enumerate() {
+        exits.push(watch.events().watch_exit(&n.child, i).context("watching a node's exit")?);
+    }
+    watch.on_events();
     loop {
         if stop.load(Ordering::SeqCst) {
             return Ok(false);
         }
-        tick();
-        for n in nodes.iter_mut() {
+        for (i, n) in nodes.iter_mut().enumerate() {
             if let Some(status) = n.child.try_wait()? {
                 if n.name == "physics" && status.success() {
                     return Ok(true);
@@ -447,6 +545,8 @@ pub(crate) fn supervise(
                     Some(command) if respawn && n.respawns.len() < RESPAWN_LIMIT => {
                         eprintln!("perpetua: {died}; starting it again");
                         n.child = command.spawn(&n.name)?;
+                        exits[i] =
+                            watch.events().watch_exit(&n.child, i).context("watching a node's exit")?;
                         n.respawns.push(Instant::now());
                     }
                     Some(_) if respawn => {
@@ -460,17 +560,17 @@ pub(crate) fn supervise(
                 }
             }
         }
-        std::thread::sleep(Duration::from_millis(5));
+        let woke = watch.events().wait(None)?;
+        if woke.iter().any(|&t| t != wait::STOP && t >= nodes.len()) {
+            watch.on_events();
+        }
     }
 }
 
-/// Sets a flag on Ctrl-C (SIGINT) and SIGTERM.
-pub(crate) fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .context("installing the Ctrl-C handler")?;
-    Ok(stop)
+/// The flag that Ctrl-C (SIGINT) and SIGTERM set; they also wake every
+/// wait of [`perpetua_ros::wait`].
+pub(crate) fn stop_flag() -> anyhow::Result<&'static AtomicBool> {
+    wait::stop_on_signals()
 }
 
 /// The world file as an absolute path for the nodes.
@@ -536,10 +636,16 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     } else {
         let dir = args.record.clone().unwrap_or_else(|| crate::bags::default_bag_dir("launch"));
         eprintln!("perpetua launch: recording into {}", dir.display());
-        let mut command = Start::Recorder(RecorderCommand { dir, uavs: starts.len(), bags: Vec::new() });
-        let child = command.spawn("recorder")?;
-        // The recorder's readers should match before the first tick.
-        std::thread::sleep(Duration::from_millis(500));
+        let mut recorder = RecorderCommand { dir, uavs: starts.len(), bags: Vec::new(), ready: None };
+        let mut child = recorder.spawn()?;
+        if let Some(ready) = recorder.ready.take() {
+            if !wait_until_ready(&mut child, ready)? {
+                let _ = child.kill();
+                let _ = child.wait();
+                bail!("stopped by Ctrl-C");
+            }
+        }
+        let command = Start::Recorder(recorder);
         Some(Running { name: "recorder".into(), child, command: Some(command), respawns: Vec::new() })
     };
     let mut nodes = spawn(&node_commands(&episode), None, false)?;
@@ -548,12 +654,13 @@ pub(crate) fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     // ends the launch with an error naming it, with it, it records on.
     let recording = recorder.is_some();
     nodes.extend(recorder);
-    let outcome = supervise(&mut nodes, &stop, args.respawn, || {});
+    let outcome =
+        supervise(&mut nodes, stop, args.respawn, &mut Events::new().context("watching the nodes")?);
     let recorder = if recording { nodes.pop() } else { None };
     stop_all(&mut nodes);
-    // The recorder last, so that it has the nodes' last messages.
+    // The recorder last, so that it has the nodes' last messages (it takes
+    // what is still on its way before it finishes the bag).
     if let Some(r) = recorder {
-        std::thread::sleep(Duration::from_millis(300));
         let mut r = [r];
         stop_all(&mut r);
         if let Some(Start::Recorder(command)) = &r[0].command {

@@ -318,8 +318,10 @@ class PerpetuaAECEnv(AECEnv):
         self._accumulate_rewards()
 
     def _selected(self) -> str:
-        """The agent whose action is awaited (perpetua_env::Env::select)."""
-        return self.possible_agents[self._parallel.core.select()]
+        """The agent whose action is awaited (perpetua_env::Env::select);
+        once the episode is over, the first agent, for its final step."""
+        uav = self._parallel.core.select()
+        return self.agents[0] if uav is None else self.possible_agents[uav]
 
     def close(self):
         pass

@@ -198,28 +198,34 @@ impl Core {
         toml::to_string(self.env.config()).map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
 
-    /// Env::reset.
+    /// Starts an episode seeded with `seed` (else the next of the seeds
+    /// that follow the last one given), from `starts` (else a start set
+    /// drawn with the seed), run to its first decision; returns the seed.
     #[pyo3(signature = (seed=None, starts=None))]
     fn reset(&mut self, seed: Option<u64>, starts: Option<Vec<Vec<i64>>>) -> PyResult<u64> {
         self.env.reset(seed, starts.as_deref()).map_err(py_err)
     }
 
-    /// Env::check_action.
+    /// Checks `action` for `uav`: a ValueError names the agent and its
+    /// legal moves.
     fn check_action(&self, uav: usize, action: i64) -> PyResult<()> {
         self.env.check_action(uav, action).map_err(py_err)
     }
 
-    /// Env::step.
+    /// One step: `actions` pairs UAV ids with actions, one for every
+    /// acting UAV; runs until a decision is awaited or the episode ends.
     fn step(&mut self, actions: Vec<(usize, i64)>) -> PyResult<()> {
         self.env.step(&actions).map_err(py_err)
     }
 
-    /// Env::select: the UAV whose action the turn-based form awaits.
+    /// The UAV whose action the turn-based form awaits, None once the
+    /// episode is over.
     fn select(&self) -> PyResult<Option<usize>> {
         self.env.select().map_err(py_err)
     }
 
-    /// Env::act: the selected UAV's action; whether the world ran.
+    /// The selected UAV's action, checked; whether the world ran (every
+    /// acting UAV has acted).
     fn act(&mut self, action: i64) -> PyResult<bool> {
         self.env.act(action).map_err(py_err)
     }
@@ -239,7 +245,8 @@ impl Core {
         self.env.finished().map_err(py_err)
     }
 
-    /// Env::rewards.
+    /// Bubbles credited to each UAV in the last step; those credited
+    /// before a UAV's first decision come in the step after it.
     fn rewards(&self) -> PyResult<Vec<u32>> {
         Ok(self.env.rewards().map_err(py_err)?.to_vec())
     }
@@ -254,12 +261,14 @@ impl Core {
         self.env.collisions().map_err(py_err)
     }
 
-    /// Env::tau.
+    /// Simulated time since `uav`'s last decision (since t = 0 before its
+    /// first).
     fn tau(&self, uav: usize) -> PyResult<f64> {
         self.env.tau(uav).map_err(py_err)
     }
 
-    /// Env::observe: the state's fields, its dense index, the action mask.
+    /// `uav`'s observation: the state's fields, its dense index and the
+    /// action mask.
     fn observe(&self, uav: usize) -> PyResult<(Vec<i64>, u64, Vec<i8>)> {
         let o = self.env.observe(uav).map_err(py_err)?;
         Ok((o.fields, o.state_index, o.action_mask))
@@ -296,7 +305,8 @@ impl Core {
         Ok(self.env.episode_starts().map_err(py_err)?.iter().map(|&c| py_cell(c)).collect())
     }
 
-    /// Env::agent_seed.
+    /// The seed of `uav`'s agent stream in this episode, derived as the
+    /// experiment derives it.
     fn agent_seed(&self, uav: usize) -> PyResult<u64> {
         self.env.agent_seed(uav).map_err(py_err)
     }

@@ -7,7 +7,6 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, Context as _};
@@ -23,6 +22,7 @@ use ros2_client::qos::{Durability, History};
 use ros2_client::{Name, Node, NodeName, NodeOptions, QosProfile};
 
 use crate::graph::time;
+use crate::wait::Events;
 
 fn qos_of(t: &TopicSpec, reader: bool) -> QosProfile {
     let durability = if t.qos.transient_local { Durability::TransientLocal } else { Durability::Volatile };
@@ -33,6 +33,8 @@ fn qos_of(t: &TopicSpec, reader: bool) -> QosProfile {
 /// A subscription that hands back CDR payloads whatever its type.
 trait RawReader {
     fn take_payload(&self) -> Option<Result<Vec<u8>, String>>;
+    /// What wakes a wait when samples come.
+    fn source(&mut self) -> &mut dyn mio::event::Source;
 }
 
 impl<M: RosMessage + 'static> RawReader for ros2_client::Subscription<M> {
@@ -43,11 +45,18 @@ impl<M: RosMessage + 'static> RawReader for ros2_client::Subscription<M> {
             Err(e) => Some(Err(format!("{e:?}"))),
         }
     }
+
+    fn source(&mut self) -> &mut dyn mio::event::Source {
+        self
+    }
 }
 
 /// A publisher that takes CDR payloads whatever its type.
 trait RawWriter {
     fn publish_payload(&self, payload: &[u8]) -> Result<(), String>;
+    /// Waits, at most `max_wait`, until every reliable reader has
+    /// acknowledged what was written.
+    fn acknowledged(&self, max_wait: Duration) -> bool;
 }
 
 impl<M: RosMessage + 'static> RawWriter for ros2_client::Publisher<M> {
@@ -55,7 +64,41 @@ impl<M: RosMessage + 'static> RawWriter for ros2_client::Publisher<M> {
         let m = from_cdr::<M>(payload).map_err(|e| e.to_string())?;
         self.publish(m).map_err(|e| format!("{e:?}"))
     }
+
+    fn acknowledged(&self, max_wait: Duration) -> bool {
+        matches!(self.wait_for_acknowledgments(max_wait), Ok(true))
+    }
 }
+
+/// The environment variable naming the file descriptor on which `record`
+/// says it is ready (its readers exist): `perpetua launch` waits for it
+/// before it starts the nodes.
+pub const READY_FD_ENV: &str = "PERPETUA_READY_FD";
+
+/// Says "ready" on the descriptor [`READY_FD_ENV`] names, if any, and
+/// closes it.
+fn announce_ready() {
+    let Some(fd) = std::env::var(READY_FD_ENV).ok().and_then(|v| v.parse::<i32>().ok()) else { return };
+    std::env::remove_var(READY_FD_ENV);
+    // Only a pipe is written to and closed: a stale number in the
+    // environment must not close a socket or a file of this process.
+    // SAFETY: fstat fills `stat` for an open descriptor, or fails.
+    let mut stat: libc::stat = unsafe { std::mem::zeroed() };
+    if fd < 3 || unsafe { libc::fstat(fd, &mut stat) } != 0 || stat.st_mode & libc::S_IFMT != libc::S_IFIFO {
+        return;
+    }
+    use std::io::Write as _;
+    use std::os::fd::FromRawFd as _;
+    // SAFETY: the descriptor is an open pipe given to this process for this
+    // line (launch's), and is closed here once.
+    let mut ready = unsafe { std::fs::File::from_raw_fd(fd) };
+    let _ = ready.write_all(b"ready\n");
+}
+
+/// How long the recorder goes on taking what is still on its way after a
+/// stop: until nothing came for [`DRAIN_QUIET`], at most [`DRAIN_LIMIT`].
+const DRAIN_QUIET: Duration = Duration::from_millis(200);
+const DRAIN_LIMIT: Duration = Duration::from_secs(1);
 
 /// `$make!(Type)` for the graph's message type named `$name`, else `$other`:
 /// the one list of the types a bag of the graph holds.
@@ -114,8 +157,15 @@ pub fn record(
         readers.push(reader);
     }
     let mut writer = BagWriter::create(dir, specs.clone(), Some(BagClock::Received))?;
+    let mut events = Events::new().context("creating the recorder's poll")?;
+    for (k, r) in readers.iter_mut().enumerate() {
+        events.watch(r.source(), k).context("watching the graph's topics")?;
+    }
+    announce_ready();
     let mut warned = 0;
-    while !stop.load(Ordering::SeqCst) {
+    // Until a stop, then until what is still on its way has come.
+    let mut draining: Option<(Instant, Instant)> = None;
+    loop {
         let mut idle = true;
         for (i, r) in readers.iter().enumerate() {
             while let Some(payload) = r.take_payload() {
@@ -139,8 +189,28 @@ pub fn record(
                 }
             }
         }
-        if idle {
-            std::thread::sleep(Duration::from_micros(500));
+        let now = Instant::now();
+        if draining.is_none() && stop.load(Ordering::SeqCst) {
+            draining = Some((now + DRAIN_LIMIT, now));
+        }
+        match &mut draining {
+            None => {
+                if idle {
+                    events.wait(None)?;
+                }
+            }
+            Some((limit, last)) => {
+                if !idle {
+                    *last = now;
+                }
+                let deadline = (*last + DRAIN_QUIET).min(*limit);
+                if now >= deadline {
+                    break;
+                }
+                if idle {
+                    events.wait_while_stopping(deadline)?;
+                }
+            }
         }
     }
     Ok(writer.finish()?)
@@ -193,9 +263,14 @@ pub fn replay(bag_dir: &Path, rate: f64, topics: Option<&[String]>, clock: bool)
     } else {
         None
     };
-    // Let subscribers discover and match this participant before the first
-    // message (as ros2 bag play's --delay would).
-    std::thread::sleep(Duration::from_millis(2000));
+    // Subscribers discover and match this participant before the first
+    // message (as ros2 bag play's --delay would): a writer's own match says
+    // nothing of the reader's side, so the wait is a deadline (Ctrl-C ends
+    // it, and the replay).
+    let mut events = Events::new().context("creating the replay's poll")?;
+    if !events.until(Instant::now() + DISCOVERY_WAIT)? {
+        return Ok(0);
+    }
     let mut messages = contents.messages.clone();
     messages.sort_by_key(|m| m.1);
     let t0 = messages.first().map_or(0, |m| m.1);
@@ -218,8 +293,9 @@ pub fn replay(bag_dir: &Path, rate: f64, topics: Option<&[String]>, clock: bool)
         last = *t;
         let Some(w) = writers.get(topic) else { continue };
         let due = Duration::from_nanos(((t - t0 - skipped) as f64 / rate) as u64);
-        if let Some(wait) = due.checked_sub(start.elapsed()) {
-            std::thread::sleep(wait);
+        if !events.until(start + due)? {
+            eprintln!("replay: stopped");
+            break;
         }
         if let Some(c) = &clock_pub {
             let _ = c.publish(Clock { clock: time(*t as f64 * 1e-9) });
@@ -228,21 +304,28 @@ pub fn replay(bag_dir: &Path, rate: f64, topics: Option<&[String]>, clock: bool)
             .map_err(|e| anyhow!("publishing on {}: {e}", contents.topics[*topic].name))?;
         sent += 1;
     }
-    // Reliable, partly transient-local writers: stay a while so that the
-    // last samples are delivered and late readers get the latched ones.
-    std::thread::sleep(Duration::from_millis(2000));
+    // Reliable, partly transient-local writers: the last samples are
+    // acknowledged, and late readers get the latched ones, until LINGER
+    // has passed (or Ctrl-C).
+    let linger = Instant::now() + LINGER;
+    for w in writers.values() {
+        w.acknowledged(linger.saturating_duration_since(Instant::now()));
+    }
+    events.until(linger)?;
     Ok(sent)
 }
+
+/// How long replay waits for subscribers to match before its first message,
+/// and stays after its last.
+const DISCOVERY_WAIT: Duration = Duration::from_secs(2);
+const LINGER: Duration = Duration::from_secs(2);
 
 /// The longest time between two messages that replay waits through (at
 /// rate 1): the graph publishes every tick, and an episode lasts minutes.
 pub const MAX_REPLAY_JUMP_NS: u64 = 60_000_000_000;
 
-/// A flag set on SIGINT and SIGTERM.
-pub fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .context("installing the signal handler")?;
-    Ok(stop)
+/// The flag SIGINT and SIGTERM set (and every wait of [`crate::wait`] they
+/// end).
+pub fn stop_on_signals() -> anyhow::Result<&'static AtomicBool> {
+    crate::wait::stop_on_signals()
 }

@@ -18,6 +18,7 @@ pub mod observer;
 pub mod physics_node;
 pub mod ros_args;
 pub mod runtime;
+pub mod wait;
 
 use anyhow::anyhow;
 use perpetua_engine::Config;

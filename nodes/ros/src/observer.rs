@@ -17,6 +17,7 @@ use ros2_client::qos::{Durability, History};
 use ros2_client::{Context, Name, NodeName, NodeOptions, QosProfile, Subscription};
 
 use crate::graph::{reward_topic, seconds, state_topic, uav_topic};
+use crate::wait::Events;
 
 fn keep_all() -> QosProfile {
     QosProfile::publisher_default()
@@ -49,7 +50,13 @@ pub struct EpisodeWatcher {
     /// The stamps of each UAV's setpoints: when its moves started.
     seen_setpoints: Vec<Vec<f64>>,
     first_state: Option<std::time::Instant>,
+    /// Woken by samples on any of the subscriptions.
+    events: Events,
 }
+
+/// The tokens of the watcher's subscriptions in its [`Events`]: above any
+/// a caller gives its children.
+pub const SAMPLE_TOKENS: usize = 1 << 20;
 
 impl EpisodeWatcher {
     /// Subscribes, on `domain` over loopback, to the topics of `uavs` UAVs.
@@ -71,7 +78,18 @@ impl EpisodeWatcher {
             states.push(subscription(&mut node, &state_topic(uav))?);
             setpoints.push(subscription(&mut node, &uav_topic(uav, "setpoint"))?);
         }
+        let events = Events::new().context("creating the watcher's poll")?;
+        let subscriptions = telemetry
+            .iter_mut()
+            .map(|s| s as &mut dyn mio::event::Source)
+            .chain(rewards.iter_mut().map(|s| s as &mut dyn mio::event::Source))
+            .chain(states.iter_mut().map(|s| s as &mut dyn mio::event::Source))
+            .chain(setpoints.iter_mut().map(|s| s as &mut dyn mio::event::Source));
+        for (k, s) in subscriptions.enumerate() {
+            events.watch(s, SAMPLE_TOKENS + k).context("watching the episode's topics")?;
+        }
         Ok(Self {
+            events,
             _node: node,
             telemetry,
             rewards,
@@ -123,17 +141,51 @@ impl EpisodeWatcher {
         self.first_state
     }
 
-    /// Polls until nothing new has come for `quiet`, or `limit` has
-    /// passed: the end of an episode's messages, still on their way when
-    /// the physics stops.
-    pub fn drain(&mut self, quiet: std::time::Duration, limit: std::time::Duration) {
+    /// The poll the subscriptions wake (tokens from [`SAMPLE_TOKENS`]), for
+    /// a caller to add what else it waits for.
+    pub fn events(&mut self) -> &mut Events {
+        &mut self.events
+    }
+
+    /// Takes samples as they come until nothing new has come for `quiet`,
+    /// or `limit` has passed, or a stop is requested: the end of an
+    /// episode's messages, still on their way when the physics stops.
+    pub fn drain(&mut self, quiet: std::time::Duration, limit: std::time::Duration) -> std::io::Result<()> {
         let start = std::time::Instant::now();
         let mut last = start;
-        while last.elapsed() < quiet && start.elapsed() < limit {
+        loop {
             if self.poll() {
                 last = std::time::Instant::now();
             }
-            std::thread::sleep(std::time::Duration::from_millis(5));
+            let deadline = (last + quiet).min(start + limit);
+            if std::time::Instant::now() >= deadline {
+                return Ok(());
+            }
+            if self.events.wait(Some(deadline))?.contains(&crate::wait::STOP) {
+                return Ok(());
+            }
+        }
+    }
+
+    /// Takes samples as they come until `until` says so (it is asked after
+    /// each batch), `limit` has passed or a stop is requested: whether
+    /// `until` was met.
+    pub fn wait_for(
+        &mut self,
+        limit: std::time::Duration,
+        mut until: impl FnMut(&Self) -> bool,
+    ) -> std::io::Result<bool> {
+        let deadline = std::time::Instant::now() + limit;
+        loop {
+            self.poll();
+            if until(self) {
+                return Ok(true);
+            }
+            if std::time::Instant::now() >= deadline
+                || self.events.wait(Some(deadline))?.contains(&crate::wait::STOP)
+            {
+                return Ok(false);
+            }
         }
     }
 

@@ -410,11 +410,30 @@ impl FragmentAssembler {
   // missing fragments, so they would only hold the budget until the idle
   // timeout, and every sample of the writer would be refused meanwhile. A
   // reliable reader keeps its buffers (the writer resends what is refused).
+  // Only for a fragment that AssemblyBuffer::new would take, and only when
+  // giving up this writer's older samples makes room (another writer's
+  // share of the participant's budget is not this writer's to free).
   fn make_room_for_newer_sample(&mut self, datafrag: &DataFrag) {
     let Ok(data_size) = usize::try_from(datafrag.data_size) else {
       return;
     };
-    if data_size > self.limits.max_sample_size {
+    let fragment_size = usize::from(datafrag.fragment_size);
+    if data_size > self.limits.max_sample_size
+      || fragment_size == 0
+      || fragment_size > data_size
+      || usize::from(datafrag.total_number_of_fragments()) == 0
+    {
+      return;
+    }
+    let older: usize = self
+      .assembly_buffers
+      .range(..datafrag.writer_sn)
+      .map(|(_, b)| b.counted)
+      .sum();
+    let writer_in_use: usize = self.assembly_buffers.values().map(|b| b.counted).sum();
+    if writer_in_use - older + data_size > self.limits.per_writer
+      || self.limits.in_use.get() - older + data_size > self.limits.per_participant
+    {
       return;
     }
     while let Some((&oldest, _)) = self.assembly_buffers.first_key_value() {

@@ -518,7 +518,7 @@ impl Reader {
     }
   }
 
-  // perpetua: also the fuzz harness's (crate::fuzz), not only tests'.
+  // perpetua: used by tests and by the fuzz harness (crate::fuzz).
   pub(crate) fn matched_writer_add(
     &mut self,
     remote_writer_guid: GUID,
