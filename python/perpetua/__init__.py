@@ -10,11 +10,19 @@ core, the engine the experiment runs.
 See docs/python-environment.md.
 """
 
+from importlib.metadata import PackageNotFoundError, version
+
 from . import agents
 from ._core import check_config, compare, experiment
 from .env import PerpetuaAECEnv, PerpetuaParallelEnv, ResetNeeded, env, parallel_env
 
+try:
+    __version__ = version("perpetua")
+except PackageNotFoundError:  # imported from a source tree, not installed
+    __version__ = "0+unknown"
+
 __all__ = [
+    "__version__",
     "PerpetuaAECEnv",
     "PerpetuaParallelEnv",
     "ResetNeeded",

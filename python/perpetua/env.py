@@ -36,6 +36,7 @@ __all__ = ["PerpetuaParallelEnv", "PerpetuaAECEnv", "ResetNeeded", "parallel_env
 
 _DIRECTIONS = 5
 _TIME_REWARDS = 3
+_OBS_TYPES = ("dict", "flat", "index")
 
 
 class ResetNeeded(gymnasium.error.ResetNeeded, RuntimeError):
@@ -97,35 +98,80 @@ class PerpetuaParallelEnv(ParallelEnv):
     ``set`` (``["world.acceptance_radius=0.9"]``, as ``--set``) and
     ``seed_label`` (the name hashed into the seeds in place of an
     algorithm's; ``"q"`` gives the physics of the experiment's q episodes).
+
+    ``obs_type`` chooses the observation: ``"dict"`` (the default: the
+    state's fields, its index and the action mask), ``"flat"`` (one float32
+    Box: the fields, then the six mask entries) or ``"index"`` (the state's
+    dense index, ``Discrete(state_count)``, for tabular learners). Every
+    agent's info carries its ``"action_mask"`` whatever the type.
     """
 
     metadata = {"name": "perpetua_v0", "render_modes": [], "is_parallelizable": True}
 
-    def __init__(self, render_mode: str | None = None, **config: Any):
+    def __init__(self, render_mode: str | None = None, obs_type: str = "dict", **config: Any):
         if render_mode is not None:
             raise ValueError(
                 f"render_mode {render_mode!r} is not offered; record a bag with the perpetua CLI and open it in Foxglove"
             )
-        self.render_mode = None
         world_file, table, overrides, seed_label = _config_kwargs(config)
-        self._core = _core.Core(world_file, table, overrides, seed_label)
-        core = self._core
+        self._setup(_core.Core(world_file, table, overrides, seed_label), obs_type)
+
+    def _setup(self, core: "_core.Core", obs_type: str) -> None:
+        if obs_type not in _OBS_TYPES:
+            raise ValueError(f"obs_type {obs_type!r} is not one of {', '.join(map(repr, _OBS_TYPES))}")
+        self.render_mode = None
+        self.obs_type = obs_type
+        self._core = core
         self.possible_agents = [f"uav_{i}" for i in range(core.uavs)]
         self.agents: list[str] = []
         self._ids = {a: i for i, a in enumerate(self.possible_agents)}
         self._masks: dict[str, np.ndarray] | None = None
         nvec = np.array(list(core.grid_size) + [_TIME_REWARDS] * len(core.bubbles) + [_DIRECTIONS], dtype=np.int64)
-        self._observation_spaces = {
-            a: spaces.Dict(
+        moves = len(core.moves)
+
+        def space() -> gymnasium.Space:
+            if obs_type == "flat":
+                high = np.concatenate([nvec - 1, np.ones(moves, dtype=np.int64)]).astype(np.float32)
+                return spaces.Box(np.zeros_like(high), high, dtype=np.float32)
+            if obs_type == "index":
+                return spaces.Discrete(core.state_count)
+            return spaces.Dict(
                 {
                     "observation": spaces.MultiDiscrete(nvec),
                     "state_index": spaces.Discrete(core.state_count),
-                    "action_mask": spaces.Box(0, 1, (len(core.moves),), dtype=np.int8),
+                    "action_mask": spaces.Box(0, 1, (moves,), dtype=np.int8),
                 }
             )
-            for a in self.possible_agents
+
+        self._observation_spaces = {a: space() for a in self.possible_agents}
+        self._action_spaces = {a: LegalMoves(moves, self, i) for a, i in self._ids.items()}
+        low, high = core.state_bounds()
+        self.state_space = spaces.Box(np.asarray(low), np.asarray(high), dtype=np.float64)
+
+    # -- copies --------------------------------------------------------------
+
+    def __getstate__(self) -> dict:
+        """A copy (pickle, copy.deepcopy) continues as this environment
+        would, bit for bit: the configuration, the episode's recipe (seed,
+        starts, actions; perpetua_env::Snapshot) and the action spaces'
+        generators."""
+        return {
+            "config_toml": self._core.config_toml(),
+            "seed_label": self._core.seed_label,
+            "obs_type": self.obs_type,
+            "snapshot": self._core.snapshot(),
+            "agents": list(self.agents),
+            "action_space_rngs": {a: sp.np_random.bit_generator.state for a, sp in self._action_spaces.items()},
         }
-        self._action_spaces = {a: LegalMoves(len(core.moves), self, i) for a, i in self._ids.items()}
+
+    def __setstate__(self, state: dict) -> None:
+        self._setup(_core.Core.from_toml(state["config_toml"], state["seed_label"]), state["obs_type"])
+        self._core.restore(state["snapshot"])
+        for a, rng in state["action_space_rngs"].items():
+            self._action_spaces[a].np_random.bit_generator.state = rng
+        self.agents = state["agents"]
+        if state["snapshot"][1] is not None:
+            self._view()
 
     # -- spaces ------------------------------------------------------------
 
@@ -171,6 +217,11 @@ class PerpetuaParallelEnv(ParallelEnv):
             if seed >= 2**64:
                 raise ValueError(f"seed {seed} is too large; give an integer from 0 to 2**64 - 1")
         self._core.reset(seed, starts)
+        if seed is not None:
+            # The action spaces' sample() follows the reset's seed, one
+            # stream per agent.
+            for i, space in enumerate(self._action_spaces.values()):
+                space.seed(int(np.random.SeedSequence([seed, i]).generate_state(1, np.uint64)[0]))
         self.agents = self.possible_agents[:]
         observations, _, _, infos = self._view()
         return observations, infos
@@ -223,8 +274,10 @@ class PerpetuaParallelEnv(ParallelEnv):
         return None
 
     def state(self) -> np.ndarray:
-        """Every agent's observed state, stacked."""
-        return np.stack([np.asarray(self._core.observe(i)[0], dtype=np.int64) for i in self._ids.values()])
+        """The whole world (``state_space``): per UAV its position x, y, z
+        (m); per bubble 1 in the world or 0 popped, and its relapse timer
+        (s until it may come back); the simulated time (s)."""
+        return np.asarray(self._core.state(), dtype=np.float64)
 
     # -- what the agents see -----------------------------------------------
 
@@ -236,12 +289,17 @@ class PerpetuaParallelEnv(ParallelEnv):
         for (agent, i), (fields, index, mask, tau, others) in zip(self._ids.items(), uavs):
             mask = np.asarray(mask, dtype=np.int8)
             masks[agent] = mask
-            observations[agent] = {
-                "observation": np.asarray(fields, dtype=np.int64),
-                "state_index": np.int64(index),
-                "action_mask": mask,
-            }
-            infos[agent] = {"acts": i in acting, "t": t, "tau": tau, "others": others}
+            if self.obs_type == "flat":
+                observations[agent] = np.concatenate([np.asarray(fields, dtype=np.float32), mask.astype(np.float32)])
+            elif self.obs_type == "index":
+                observations[agent] = np.int64(index)
+            else:
+                observations[agent] = {
+                    "observation": np.asarray(fields, dtype=np.int64),
+                    "state_index": np.int64(index),
+                    "action_mask": mask,
+                }
+            infos[agent] = {"acts": i in acting, "t": t, "tau": tau, "others": others, "action_mask": mask}
         self._masks = masks
         return observations, dict(zip(self.possible_agents, map(float, rewards))), over, infos
 
@@ -267,6 +325,14 @@ class PerpetuaAECEnv(AECEnv):
 
     def action_space(self, agent: str) -> gymnasium.Space:
         return self._parallel.action_space(agent)
+
+    @property
+    def state_space(self) -> gymnasium.Space:
+        return self._parallel.state_space
+
+    def state(self) -> np.ndarray:
+        """The whole world (:meth:`PerpetuaParallelEnv.state`)."""
+        return self._parallel.state()
 
     @property
     def core(self) -> _core.Core:

@@ -10,7 +10,7 @@ use perpetua_agent::{Algorithm, Controller, SourceCounts, Telemetry};
 use perpetua_engine::config::Config;
 use perpetua_engine::episode::EpisodeResult;
 use perpetua_engine::{episode_specs, run_episodes};
-use perpetua_env::{Env, EnvError};
+use perpetua_env::{Env, EnvError, EpisodeRecipe, Snapshot};
 use perpetua_world::{Cell, Direction, Move, OtherUav, TimeReward, UavState};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -136,6 +136,49 @@ impl Core {
         seed_label: String,
     ) -> PyResult<Self> {
         Ok(Self { env: Env::new(load_config(world_file, config, set)?, &seed_label) })
+    }
+
+    /// The environment of a configuration given as a world file's text
+    /// (`config_toml()`'s), for copies.
+    #[staticmethod]
+    fn from_toml(text: &str, seed_label: String) -> PyResult<Self> {
+        let layer: toml::Table =
+            text.parse().map_err(|e| PyValueError::new_err(format!("a configuration: {e}")))?;
+        let config =
+            Config::load_layers(None, layer, &[]).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(Self { env: Env::new(config, &seed_label) })
+    }
+
+    /// The recipe of a copy: (the next seed, and mid-episode its seed,
+    /// starts, every step's (uav, action) pairs and the turn-based form's
+    /// actions so far), for `restore`.
+    #[allow(clippy::type_complexity)]
+    fn snapshot(&self) -> (u64, Option<(u64, Vec<Vec<i64>>, Vec<Vec<(usize, i64)>>, Vec<(usize, i64)>)>) {
+        let s = self.env.snapshot();
+        (s.next_seed, s.episode.map(|e| (e.seed, e.starts, e.steps, e.chosen)))
+    }
+
+    /// Becomes the copy `snapshot` describes, replaying its episode.
+    #[allow(clippy::type_complexity)]
+    fn restore(
+        &mut self,
+        snapshot: (u64, Option<(u64, Vec<Vec<i64>>, Vec<Vec<(usize, i64)>>, Vec<(usize, i64)>)>),
+    ) -> PyResult<()> {
+        let (next_seed, episode) = snapshot;
+        let episode =
+            episode.map(|(seed, starts, steps, chosen)| EpisodeRecipe { seed, starts, steps, chosen });
+        self.env.restore(&Snapshot { next_seed, episode }).map_err(py_err)
+    }
+
+    /// The whole world as numbers: per UAV x, y, z; per bubble in the world
+    /// (1) or not (0) and its relapse timer; the time.
+    fn state(&self) -> PyResult<Vec<f64>> {
+        self.env.state().map_err(py_err)
+    }
+
+    /// The bounds of `state()`: (low, high).
+    fn state_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.env.state_bounds()
     }
 
     /// UAVs (agents).

@@ -77,6 +77,33 @@ struct Episode {
     last_decision: Vec<Option<f64>>,
     /// The turn-based form's actions so far in this step, in turn order.
     chosen: Vec<(usize, i64)>,
+    /// Every step's actions since the reset: with the seed and the starts,
+    /// the episode's recipe (a copy replays it, [`Env::restore`]).
+    steps: Vec<Vec<(usize, i64)>>,
+}
+
+/// How to make an environment's copy: the seeds to come and, mid-episode,
+/// the episode's recipe. The engine is deterministic, so replaying the
+/// recipe gives the same episode, bit for bit.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Snapshot {
+    /// The seed the next reset without one takes.
+    pub next_seed: u64,
+    /// The episode under way, if any.
+    pub episode: Option<EpisodeRecipe>,
+}
+
+/// An episode as its seed, its start way-points and its actions.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EpisodeRecipe {
+    /// The reset's seed.
+    pub seed: u64,
+    /// Each UAV's start way-point, `[ix, iy, iz]`.
+    pub starts: Vec<Vec<i64>>,
+    /// Each step's `(uav, action)` pairs.
+    pub steps: Vec<Vec<(usize, i64)>>,
+    /// The turn-based form's actions in the step under way.
+    pub chosen: Vec<(usize, i64)>,
 }
 
 /// The environment: a configuration, and the episode under way.
@@ -195,6 +222,7 @@ impl Env {
             held: vec![0; n],
             last_decision: vec![None; n],
             chosen: Vec::new(),
+            steps: Vec::new(),
         });
         Ok(seed)
     }
@@ -268,6 +296,7 @@ impl Env {
             }
         }
         e.chosen.clear();
+        e.steps.push(actions.to_vec());
         e.acting = e.engine.advance(&mut NoObserver);
         let pops = e.engine.server().core().pops();
         for (u, r) in e.rewards.iter_mut().enumerate() {
@@ -383,6 +412,89 @@ impl Env {
         })
     }
 
+    /// The whole world as numbers, [`Env::state_bounds`] apart: per UAV
+    /// its position x, y, z (metres, clipped to the bounds); per bubble
+    /// whether it is in the world (1) or popped (0), and its relapse timer
+    /// (seconds until it may come back, 0 once it may); last the simulated
+    /// time.
+    pub fn state(&self) -> Result<Vec<f64>, EnvError> {
+        let e = self.episode()?;
+        let (low, high) = self.state_bounds();
+        let t = e.engine.time();
+        let world = e.engine.server().core().world();
+        let relapse = world.config().relapse_time_s;
+        let mut v = Vec::with_capacity(low.len());
+        for p in e.engine.physics().positions() {
+            v.extend([p.x, p.y, p.z]);
+        }
+        for b in world.bubbles() {
+            let timer = match (b.available, b.popped_at) {
+                (false, Some(at)) => (relapse - (t - at)).max(0.0),
+                _ => 0.0,
+            };
+            v.extend([if b.available { 1.0 } else { 0.0 }, timer]);
+        }
+        v.push(t);
+        Ok(v.iter().zip(low.iter().zip(&high)).map(|(x, (lo, hi))| x.clamp(*lo, *hi)).collect())
+    }
+
+    /// The bounds of [`Env::state`], (low, high): positions within two
+    /// way-point spacings of the grid, timers up to the relapse time, time
+    /// up to the episode's duration and one tick more.
+    pub fn state_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let c = &self.config;
+        let grid = &c.world.grid;
+        let margin = 2.0 * grid.spacing;
+        let (mut low, mut high) = (Vec::new(), Vec::new());
+        for _ in 0..self.uavs() {
+            for axis in 0..3 {
+                let extent = f64::from(grid.size[axis].saturating_sub(1)) * grid.spacing;
+                low.push(grid.origin[axis] - margin);
+                high.push(grid.origin[axis] + extent + margin);
+            }
+        }
+        for _ in &c.world.bubbles {
+            low.extend([0.0, 0.0]);
+            high.extend([1.0, c.world.relapse_time_s]);
+        }
+        low.push(0.0);
+        high.push(c.duration_s + c.physics.dt);
+        (low, high)
+    }
+
+    /// The recipe of a copy of this environment.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            next_seed: self.next_seed,
+            episode: self.episode.as_ref().map(|e| EpisodeRecipe {
+                seed: e.seed,
+                starts: e
+                    .starts
+                    .iter()
+                    .map(|c| vec![i64::from(c.ix), i64::from(c.iy), i64::from(c.iz)])
+                    .collect(),
+                steps: e.steps.clone(),
+                chosen: e.chosen.clone(),
+            }),
+        }
+    }
+
+    /// Makes this environment (of the same configuration and seed label)
+    /// the copy `snapshot` describes, replaying its episode.
+    pub fn restore(&mut self, snapshot: &Snapshot) -> Result<(), EnvError> {
+        self.episode = None;
+        if let Some(r) = &snapshot.episode {
+            self.reset(Some(r.seed), Some(&r.starts))?;
+            for step in &r.steps {
+                self.step(step)?;
+            }
+            let e = self.episode.as_mut().expect("reset");
+            e.chosen.clone_from(&r.chosen);
+        }
+        self.next_seed = snapshot.next_seed;
+        Ok(())
+    }
+
     /// The episode's seed.
     pub fn episode_seed(&self) -> Result<u64, EnvError> {
         Ok(self.episode()?.seed)
@@ -442,6 +554,50 @@ mod tests {
             ));
         }
         steps
+    }
+
+    #[test]
+    fn a_restored_snapshot_continues_bit_for_bit() {
+        let mut a = env(30.0);
+        a.reset(Some(11), None).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..5 {
+            let actions: Vec<(usize, i64)> =
+                a.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&a, u, &mut rng))).collect();
+            a.step(&actions).unwrap();
+        }
+        let mut b = env(30.0);
+        b.restore(&a.snapshot()).unwrap();
+        assert_eq!(b.snapshot(), a.snapshot());
+        while !a.finished().unwrap() {
+            let actions: Vec<(usize, i64)> =
+                a.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&a, u, &mut rng))).collect();
+            a.step(&actions).unwrap();
+            b.step(&actions).unwrap();
+            assert_eq!(a.time().unwrap().to_bits(), b.time().unwrap().to_bits());
+            assert_eq!(a.rewards().unwrap(), b.rewards().unwrap());
+            assert_eq!(a.state().unwrap(), b.state().unwrap());
+        }
+        assert_eq!(a.reset(None, None).unwrap(), b.reset(None, None).unwrap());
+    }
+
+    #[test]
+    fn the_state_is_the_whole_world_within_its_bounds() {
+        let mut e = env(30.0);
+        e.reset(Some(2), None).unwrap();
+        let (low, high) = e.state_bounds();
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let mut popped = false;
+        while !e.finished().unwrap() {
+            let state = e.state().unwrap();
+            assert_eq!(state.len(), 3 * e.uavs() + 2 * 3 + 1);
+            assert!(state.iter().zip(low.iter().zip(&high)).all(|(x, (lo, hi))| lo <= x && x <= hi));
+            popped |= state[6..12].chunks(2).any(|b| b[0] == 0.0 && b[1] > 0.0);
+            let actions: Vec<(usize, i64)> =
+                e.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&e, u, &mut rng))).collect();
+            e.step(&actions).unwrap();
+        }
+        assert!(popped, "a popped bubble shows with its relapse timer");
     }
 
     #[test]
