@@ -15,6 +15,9 @@ from importlib.metadata import PackageNotFoundError, version
 from . import agents
 from ._core import check_config, compare, experiment
 from .env import PerpetuaAECEnv, PerpetuaParallelEnv, ResetNeeded, env, parallel_env
+from .gym import PerpetuaGymEnv, register
+
+register()
 
 try:
     __version__ = version("perpetua")
@@ -24,6 +27,7 @@ except PackageNotFoundError:  # imported from a source tree, not installed
 __all__ = [
     "__version__",
     "PerpetuaAECEnv",
+    "PerpetuaGymEnv",
     "PerpetuaParallelEnv",
     "ResetNeeded",
     "agents",

@@ -36,10 +36,15 @@ class BuiltIn:
         core = env.unwrapped.core
         self.agent = agent
         self.algorithm = algorithm
-        self._rust = _core.BuiltInAgent(core, int(agent.rsplit("_", 1)[1]), algorithm)
+        self._core = core
+        self._uav = int(agent.rsplit("_", 1)[1])
+        self._rust = _core.BuiltInAgent(core, self._uav, algorithm)
 
-    def act(self, observation: dict[str, Any], reward: float, info: dict[str, Any]) -> int:
-        state = [int(v) for v in observation["observation"]]
+    def act(self, observation: Any, reward: float, info: dict[str, Any]) -> int:
+        # A dict observation carries the state's fields; the flat and index
+        # types are read back as fields from the core.
+        fields = observation["observation"] if isinstance(observation, dict) else self._core.observe(self._uav)[0]
+        state = [int(v) for v in fields]
         if self._rust.awaiting_result:
             self._rust.learn(int(reward), state)
         return self._rust.decide(state, float(info["t"]), info["others"])

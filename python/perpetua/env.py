@@ -82,6 +82,19 @@ class LegalMoves(spaces.Discrete):
         self._env = weakref.ref(env)
         self._uav = uav
 
+    def __getstate__(self) -> dict:
+        # A copy of the space alone (sent to a vector env's worker, say) is
+        # a plain Discrete(6): the environment it samples legal moves of
+        # stays behind.
+        state = dict(self.__dict__)
+        state["_env"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self._env is None:
+            self._env = lambda: None
+
     def sample(self, mask=None, probability=None):
         env = self._env()
         if mask is None and probability is None and env is not None and env._masks is not None:
