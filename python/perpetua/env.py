@@ -31,12 +31,50 @@ from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
 from . import _core
+from .render import TopView
 
 __all__ = ["PerpetuaParallelEnv", "PerpetuaAECEnv", "ResetNeeded", "parallel_env", "env"]
 
 _DIRECTIONS = 5
 _TIME_REWARDS = 3
 _OBS_TYPES = ("dict", "flat", "index")
+RENDER_MODES = ("human", "rgb_array", "ansi")
+_said_no_window = False
+
+
+def _render(env, view: TopView):
+    global _said_no_window
+    mode = env.render_mode
+    if mode is None:
+        gymnasium.logger.warn("render() without a render_mode; make the environment with render_mode='rgb_array', 'ansi' or 'human'")
+        return None
+    if env._masks is None:
+        raise ResetNeeded("call reset() before render()")
+    if mode == "rgb_array":
+        return view.rgb()
+    if mode == "ansi":
+        return view.text()
+    try:
+        import os
+
+        import matplotlib.pyplot as plt
+
+        if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+            raise ImportError("no display")
+    except ImportError as why:
+        if not _said_no_window:
+            print(f"perpetua: render_mode 'human' shows the text view here ({why}; a window needs matplotlib and a display)")
+            _said_no_window = True
+        print(view.text(), end="")
+        return None
+    if getattr(env, "_figure", None) is None:
+        env._figure = plt.figure("perpetua")
+    plt.figure(env._figure.number)
+    plt.clf()
+    plt.imshow(view.rgb())
+    plt.axis("off")
+    plt.pause(0.001)
+    return None
 
 
 class ResetNeeded(gymnasium.error.ResetNeeded, RuntimeError):
@@ -119,22 +157,24 @@ class PerpetuaParallelEnv(ParallelEnv):
     agent's info carries its ``"action_mask"`` whatever the type.
     """
 
-    metadata = {"name": "perpetua_v0", "render_modes": [], "is_parallelizable": True}
+    metadata = {"name": "perpetua_v0", "render_modes": list(RENDER_MODES), "is_parallelizable": True}
 
     def __init__(self, render_mode: str | None = None, obs_type: str = "dict", **config: Any):
-        if render_mode is not None:
-            raise ValueError(
-                f"render_mode {render_mode!r} is not offered; record a bag with the perpetua CLI and open it in Foxglove"
-            )
         world_file, table, overrides, seed_label = _config_kwargs(config)
-        self._setup(_core.Core(world_file, table, overrides, seed_label), obs_type)
+        self._setup(_core.Core(world_file, table, overrides, seed_label), obs_type, render_mode)
 
-    def _setup(self, core: "_core.Core", obs_type: str) -> None:
+    def _setup(self, core: "_core.Core", obs_type: str, render_mode: str | None) -> None:
         if obs_type not in _OBS_TYPES:
             raise ValueError(f"obs_type {obs_type!r} is not one of {', '.join(map(repr, _OBS_TYPES))}")
-        self.render_mode = None
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode {render_mode!r} is not one of {', '.join(map(repr, RENDER_MODES))} (or None); "
+                "for a 3-D view, record a bag with the perpetua CLI and open it in Foxglove"
+            )
+        self.render_mode = render_mode
         self.obs_type = obs_type
         self._core = core
+        self._view_of_world = TopView(core)
         self.possible_agents = [f"uav_{i}" for i in range(core.uavs)]
         self.agents: list[str] = []
         self._ids = {a: i for i, a in enumerate(self.possible_agents)}
@@ -172,13 +212,16 @@ class PerpetuaParallelEnv(ParallelEnv):
             "config_toml": self._core.config_toml(),
             "seed_label": self._core.seed_label,
             "obs_type": self.obs_type,
+            "render_mode": self.render_mode,
             "snapshot": self._core.snapshot(),
             "agents": list(self.agents),
             "action_space_rngs": {a: sp.np_random.bit_generator.state for a, sp in self._action_spaces.items()},
         }
 
     def __setstate__(self, state: dict) -> None:
-        self._setup(_core.Core.from_toml(state["config_toml"], state["seed_label"]), state["obs_type"])
+        self._setup(
+            _core.Core.from_toml(state["config_toml"], state["seed_label"]), state["obs_type"], state["render_mode"]
+        )
         self._core.restore(state["snapshot"])
         for a, rng in state["action_space_rngs"].items():
             self._action_spaces[a].np_random.bit_generator.state = rng
@@ -284,7 +327,11 @@ class PerpetuaParallelEnv(ParallelEnv):
         pass
 
     def render(self):
-        return None
+        """The world from above in the render mode: ``"rgb_array"`` an
+        image (height, width, 3) uint8; ``"ansi"`` text; ``"human"`` a
+        matplotlib window where there is a display, else the text on
+        standard output (saying why, once)."""
+        return _render(self, self._view_of_world)
 
     def state(self) -> np.ndarray:
         """The whole world (``state_space``): per UAV its position x, y, z
@@ -324,12 +371,12 @@ class PerpetuaAECEnv(AECEnv):
     its final ``step(None)``. Takes the same keyword arguments as
     :class:`PerpetuaParallelEnv`."""
 
-    metadata = {"name": "perpetua_v0", "render_modes": [], "is_parallelizable": True}
+    metadata = {"name": "perpetua_v0", "render_modes": list(RENDER_MODES), "is_parallelizable": True}
 
     def __init__(self, render_mode: str | None = None, **config: Any):
         super().__init__()
         self._parallel = PerpetuaParallelEnv(render_mode=render_mode, **config)
-        self.render_mode = None
+        self.render_mode = render_mode
         self.possible_agents = self._parallel.possible_agents[:]
         self.agents = []
 
@@ -342,6 +389,10 @@ class PerpetuaAECEnv(AECEnv):
     @property
     def state_space(self) -> gymnasium.Space:
         return self._parallel.state_space
+
+    def render(self):
+        """The world from above (:meth:`PerpetuaParallelEnv.render`)."""
+        return self._parallel.render()
 
     def state(self) -> np.ndarray:
         """The whole world (:meth:`PerpetuaParallelEnv.state`)."""
@@ -405,8 +456,6 @@ class PerpetuaAECEnv(AECEnv):
     def close(self):
         pass
 
-    def render(self):
-        return None
 
 
 def parallel_env(**config: Any) -> PerpetuaParallelEnv:

@@ -26,13 +26,13 @@ __all__ = ["PerpetuaGymEnv"]
 class PerpetuaGymEnv(gymnasium.Env):
     """``uav_0`` learning beside built-in partners (module docstring)."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["human", "rgb_array", "ansi"]}
 
     def __init__(self, render_mode: str | None = None, partner: str = "q_htn", **config: Any):
         if partner not in ALGORITHMS:
             raise ValueError(f"partner {partner!r} is not one of {', '.join(ALGORITHMS)}")
         self._env = PerpetuaParallelEnv(render_mode=render_mode, **config)
-        self.render_mode = None
+        self.render_mode = render_mode
         self.partner = partner
         self.agent = self._env.possible_agents[0]
         self.observation_space = self._env.observation_space(self.agent)
@@ -87,6 +87,10 @@ class PerpetuaGymEnv(gymnasium.Env):
                 return reward, True
             if self._infos[self.agent]["acts"]:
                 return reward, False
+
+    def render(self):
+        """The world from above (:meth:`perpetua.PerpetuaParallelEnv.render`)."""
+        return self._env.render()
 
     def partner_telemetry(self) -> dict[str, dict[str, Any]]:
         """Each partner's learning telemetry (cumulative reward, states

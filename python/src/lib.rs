@@ -194,6 +194,19 @@ impl Core {
         (x, y, z)
     }
 
+    /// The grid's low corner (metres) and way-point spacing (metres).
+    #[getter]
+    fn grid_geometry(&self) -> ([f64; 3], f64) {
+        let g = &self.env.config().world.grid;
+        (g.origin, g.spacing)
+    }
+
+    /// Each bubble's registered place, metres, in state order.
+    #[getter]
+    fn bubble_positions(&self) -> Vec<[f64; 3]> {
+        self.env.config().world.bubbles.iter().map(|b| b.position).collect()
+    }
+
     /// Bubble names, in state order.
     #[getter]
     fn bubbles(&self) -> Vec<String> {

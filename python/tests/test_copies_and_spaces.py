@@ -119,3 +119,29 @@ def test_the_action_spaces_follow_the_resets_seed():
 
 def test_the_package_says_its_version():
     assert isinstance(perpetua.__version__, str) and perpetua.__version__[0].isdigit()
+
+
+def test_pettingzoos_render_test_passes(capsys):
+    from pettingzoo.test import render_test
+
+    render_test(lambda render_mode=None: perpetua.env(duration_s=20.0, render_mode=render_mode))
+    # Without a display, "human" shows the text view and says why, once.
+    assert capsys.readouterr().out.count("render_mode 'human' shows the text view") <= 1
+
+
+def test_the_top_view_shows_the_grid_the_uavs_and_the_bubbles():
+    env = perpetua.parallel_env(duration_s=20.0, render_mode="rgb_array")
+    env.reset(seed=1, options={"starts": [[0, 0, 0], [1, 1, 1]]})
+    image = env.render()
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    colours = {tuple(c) for c in image.reshape(-1, 3)}
+    assert (60, 170, 75) in colours, "an available bubble"
+    # The UAVs' colours, darkened with height: blue and red.
+    assert any(c[2] > 2 * c[0] and c[2] > 100 for c in colours), "uav_0, blue"
+    assert any(c[0] > 3 * c[1] and c[0] > 3 * c[2] for c in colours), "uav_1, red"
+    text = perpetua.parallel_env(duration_s=20.0, render_mode="ansi")
+    text.reset(seed=1, options={"starts": [[0, 0, 0], [1, 1, 1]]})
+    view = text.render()
+    assert view.startswith("t = 0.00 s") and "B" in view and "0" in view.splitlines()[-1]
+    with pytest.raises(ValueError, match="'human', 'rgb_array', 'ansi'"):
+        perpetua.parallel_env(render_mode="pixels")
