@@ -38,6 +38,7 @@ __all__ = ["PerpetuaParallelEnv", "PerpetuaAECEnv", "ResetNeeded", "parallel_env
 _DIRECTIONS = 5
 _TIME_REWARDS = 3
 _OBS_TYPES = ("dict", "flat", "index")
+_ILLEGAL_ACTIONS = ("raise", "no-op", "penalty")
 RENDER_MODES = ("human", "rgb_array", "ansi")
 _said_no_window = False
 
@@ -155,13 +156,39 @@ class PerpetuaParallelEnv(ParallelEnv):
     Box: the fields, then the six mask entries) or ``"index"`` (the state's
     dense index, ``Discrete(state_count)``, for tabular learners). Every
     agent's info carries its ``"action_mask"`` whatever the type.
+
+    ``illegal_action`` says what a move off the grid or outside the action
+    space does: ``"raise"`` (the default: ValueError naming the agent),
+    ``"no-op"`` (the action is dropped: the agent acts again in the next
+    step, at the same simulated time, and ``infos[agent]["illegal"]`` says
+    so) or ``"penalty"`` (dropped, and ``illegal_penalty``, default 1.0,
+    taken from the agent's reward). The final step's infos carry each
+    agent's ``"episode"``: pops, cumulative_reward, states_visited,
+    decisions and illegal_actions.
     """
 
     metadata = {"name": "perpetua_v0", "render_modes": list(RENDER_MODES), "is_parallelizable": True}
 
-    def __init__(self, render_mode: str | None = None, obs_type: str = "dict", **config: Any):
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        obs_type: str = "dict",
+        illegal_action: str = "raise",
+        illegal_penalty: float = 1.0,
+        **config: Any,
+    ):
         world_file, table, overrides, seed_label = _config_kwargs(config)
         self._setup(_core.Core(world_file, table, overrides, seed_label), obs_type, render_mode)
+        self._set_illegal(illegal_action, illegal_penalty)
+
+    def _set_illegal(self, mode: str, penalty: float) -> None:
+        if mode not in _ILLEGAL_ACTIONS:
+            raise ValueError(f"illegal_action {mode!r} is not one of {', '.join(map(repr, _ILLEGAL_ACTIONS))}")
+        penalty = float(penalty)
+        if not np.isfinite(penalty):
+            raise ValueError(f"illegal_penalty {penalty} must be a finite number")
+        self.illegal_action, self.illegal_penalty = mode, penalty
+        self._core.set_illegal_action("raise" if mode == "raise" else "drop")
 
     def _setup(self, core: "_core.Core", obs_type: str, render_mode: str | None) -> None:
         if obs_type not in _OBS_TYPES:
@@ -184,8 +211,10 @@ class PerpetuaParallelEnv(ParallelEnv):
 
         def space() -> gymnasium.Space:
             if obs_type == "flat":
-                high = np.concatenate([nvec - 1, np.ones(moves, dtype=np.int64)]).astype(np.float32)
-                return spaces.Box(np.zeros_like(high), high, dtype=np.float32)
+                # One bound for every entry (the largest field's): SuperSuit's
+                # agent_indicator marks agents with a Box's largest bound.
+                size = len(nvec) + moves
+                return spaces.Box(0.0, float(max(nvec.max() - 1, 1)), (size,), dtype=np.float32)
             if obs_type == "index":
                 return spaces.Discrete(core.state_count)
             return spaces.Dict(
@@ -213,6 +242,7 @@ class PerpetuaParallelEnv(ParallelEnv):
             "seed_label": self._core.seed_label,
             "obs_type": self.obs_type,
             "render_mode": self.render_mode,
+            "illegal": (self.illegal_action, self.illegal_penalty),
             "snapshot": self._core.snapshot(),
             "agents": list(self.agents),
             "action_space_rngs": {a: sp.np_random.bit_generator.state for a, sp in self._action_spaces.items()},
@@ -222,6 +252,7 @@ class PerpetuaParallelEnv(ParallelEnv):
         self._setup(
             _core.Core.from_toml(state["config_toml"], state["seed_label"]), state["obs_type"], state["render_mode"]
         )
+        self._set_illegal(*state["illegal"])
         self._core.restore(state["snapshot"])
         for a, rng in state["action_space_rngs"].items():
             self._action_spaces[a].np_random.bit_generator.state = rng
@@ -303,6 +334,14 @@ class PerpetuaParallelEnv(ParallelEnv):
     def _stepped(self):
         """What a step returns, once the core has run it."""
         observations, rewards, over, infos = self._view()
+        if self.illegal_action != "raise":
+            for agent, dropped in zip(self.possible_agents, self._core.dropped()):
+                infos[agent]["illegal"] = dropped
+                if dropped and self.illegal_action == "penalty":
+                    rewards[agent] -= self.illegal_penalty
+        if over:
+            for agent, stats in zip(self.possible_agents, self._core.stats()):
+                infos[agent]["episode"] = stats
         terminations = dict.fromkeys(self.agents, False)
         truncations = dict.fromkeys(self.agents, over)
         if over:
@@ -319,6 +358,8 @@ class PerpetuaParallelEnv(ParallelEnv):
         except TypeError:
             raise ValueError(f"{agent}: action {action!r} is not an integer; the action space is {space}") from None
         if not -(2**63) <= index < 2**63:
+            if getattr(self, "illegal_action", "raise") != "raise":
+                return -1  # outside the space: the engine drops it
             # The engine checks the rest, naming the legal moves.
             raise ValueError(f"{agent}: action {index} is outside the action space {space}")
         return index
@@ -375,6 +416,8 @@ class PerpetuaAECEnv(AECEnv):
 
     def __init__(self, render_mode: str | None = None, **config: Any):
         super().__init__()
+        if config.get("illegal_action", "raise") != "raise":
+            raise ValueError("the AEC form raises on an illegal action; illegal_action='no-op' or 'penalty' is the parallel form's (and Gymnasium's)")
         self._parallel = PerpetuaParallelEnv(render_mode=render_mode, **config)
         self.render_mode = render_mode
         self.possible_agents = self._parallel.possible_agents[:]

@@ -62,7 +62,16 @@ class PerpetuaGymEnv(gymnasium.Env):
             raise ResetNeeded("the episode is over; call reset()")
         # Checked before any partner decides: a refused action changes nothing.
         index = self._env._action_index(self.agent, action)
-        self.core.check_action(0, index)
+        if self._env.illegal_action == "raise":
+            self.core.check_action(0, index)
+        else:
+            try:
+                self.core.check_action(0, index)
+            except ValueError:
+                # Dropped: the learner acts again, at the same time.
+                penalty = self._env.illegal_penalty if self._env.illegal_action == "penalty" else 0.0
+                info = dict(self._infos[self.agent], illegal=True)
+                return self._observations[self.agent], -penalty, False, False, info
         reward, over = self._run({self.agent: index})
         reward += self._held
         self._held = 0.0

@@ -10,7 +10,7 @@ use perpetua_agent::{Algorithm, Controller, SourceCounts, Telemetry};
 use perpetua_engine::config::Config;
 use perpetua_engine::episode::EpisodeResult;
 use perpetua_engine::{episode_specs, run_episodes};
-use perpetua_env::{Env, EnvError, EpisodeRecipe, Snapshot};
+use perpetua_env::{Env, EnvError, EpisodeRecipe, IllegalAction, Snapshot};
 use perpetua_world::{Cell, Direction, Move, OtherUav, TimeReward, UavState};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -168,6 +168,43 @@ impl Core {
         let episode =
             episode.map(|(seed, starts, steps, chosen)| EpisodeRecipe { seed, starts, steps, chosen });
         self.env.restore(&Snapshot { next_seed, episode }).map_err(py_err)
+    }
+
+    /// What a step does with an illegal action: "raise" (a ValueError) or
+    /// "drop" (the agent acts again, at the same time; `dropped()` says
+    /// whose).
+    fn set_illegal_action(&mut self, mode: &str) -> PyResult<()> {
+        let mode = match mode {
+            "raise" => IllegalAction::Raise,
+            "drop" => IllegalAction::Drop,
+            other => return Err(PyValueError::new_err(format!("illegal action mode {other:?} is not \"raise\" or \"drop\""))),
+        };
+        self.env.set_illegal_action(mode);
+        Ok(())
+    }
+
+    /// Whose actions the last step dropped as illegal.
+    fn dropped(&self) -> PyResult<Vec<bool>> {
+        Ok(self.env.dropped().map_err(py_err)?.to_vec())
+    }
+
+    /// Each agent's episode so far: pops, cumulative_reward,
+    /// states_visited, decisions, illegal_actions.
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        self.env
+            .stats()
+            .map_err(py_err)?
+            .into_iter()
+            .map(|s| {
+                let d = PyDict::new(py);
+                d.set_item("pops", s.pops)?;
+                d.set_item("cumulative_reward", s.cumulative_reward)?;
+                d.set_item("states_visited", s.states_visited)?;
+                d.set_item("decisions", s.decisions)?;
+                d.set_item("illegal_actions", s.illegal_actions)?;
+                Ok(d)
+            })
+            .collect()
     }
 
     /// The whole world as numbers: per UAV x, y, z; per bubble in the world

@@ -34,6 +34,36 @@ pub enum EnvError {
     ResetNeeded(String),
 }
 
+/// What a step does with an action that leaves the grid or the action
+/// space.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum IllegalAction {
+    /// Refuse the step ([`EnvError::Invalid`], naming the agent).
+    #[default]
+    Raise,
+    /// Drop the action: the agent acts again in the next step, at the same
+    /// simulated time (in lockstep the world waits for its move); the
+    /// others' actions stand. [`Env::dropped`] says whose were dropped.
+    Drop,
+}
+
+/// One agent's episode so far, as the built-in agents' telemetry counts
+/// it: pops, the cumulative reward over finished moves, the states decided
+/// in, decisions, and actions dropped as illegal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentStats {
+    /// Bubbles credited to the agent.
+    pub pops: u32,
+    /// Σ d^k r_k over its finished moves (d = `agent.reward_discount`).
+    pub cumulative_reward: f64,
+    /// Distinct states it decided in.
+    pub states_visited: usize,
+    /// Decisions taken.
+    pub decisions: u64,
+    /// Actions dropped as illegal ([`IllegalAction::Drop`]).
+    pub illegal_actions: u64,
+}
+
 /// One UAV's observation.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Observation {
@@ -80,6 +110,17 @@ struct Episode {
     /// Every step's actions since the reset: with the seed and the starts,
     /// the episode's recipe (a copy replays it, [`Env::restore`]).
     steps: Vec<Vec<(usize, i64)>>,
+    /// Whose actions the last step dropped as illegal.
+    dropped: Vec<bool>,
+    /// Per UAV: decisions, the reward of the move in flight, the discount
+    /// of the next finished move, the cumulative reward, the states decided
+    /// in, the actions dropped.
+    decisions: Vec<u64>,
+    move_reward: Vec<u32>,
+    discount_power: Vec<f64>,
+    cumulative_reward: Vec<f64>,
+    visited: Vec<std::collections::BTreeSet<u64>>,
+    illegal: Vec<u64>,
 }
 
 /// How to make an environment's copy: the seeds to come and, mid-episode,
@@ -113,6 +154,7 @@ pub struct Env {
     seed_label: String,
     next_seed: u64,
     episode: Option<Episode>,
+    illegal_action: IllegalAction,
 }
 
 impl Env {
@@ -122,7 +164,24 @@ impl Env {
     pub fn new(config: Config, seed_label: &str) -> Self {
         let space = StateSpace::new(&config.world.grid, config.world.bubbles.len())
             .expect("a loaded configuration has a state space");
-        Self { next_seed: config.seed, config, space, seed_label: seed_label.to_owned(), episode: None }
+        Self {
+            next_seed: config.seed,
+            config,
+            space,
+            seed_label: seed_label.to_owned(),
+            episode: None,
+            illegal_action: IllegalAction::Raise,
+        }
+    }
+
+    /// What a step does with an illegal action (from the next step on).
+    pub fn set_illegal_action(&mut self, illegal_action: IllegalAction) {
+        self.illegal_action = illegal_action;
+    }
+
+    /// What a step does with an illegal action.
+    pub fn illegal_action(&self) -> IllegalAction {
+        self.illegal_action
     }
 
     /// The configuration in force.
@@ -223,6 +282,13 @@ impl Env {
             last_decision: vec![None; n],
             chosen: Vec::new(),
             steps: Vec::new(),
+            dropped: vec![false; n],
+            decisions: vec![0; n],
+            move_reward: vec![0; n],
+            discount_power: vec![1.0; n],
+            cumulative_reward: vec![0.0; n],
+            visited: vec![std::collections::BTreeSet::new(); n],
+            illegal: vec![0; n],
         });
         Ok(seed)
     }
@@ -271,8 +337,14 @@ impl Env {
                 e.engine.time()
             )));
         }
+        let mut dropped = vec![false; self.uavs()];
         for &(u, a) in actions {
-            self.check_action(u, a)?;
+            self.uav(u)?;
+            match (self.check_action(u, a), self.illegal_action) {
+                (Ok(()), _) => {}
+                (Err(EnvError::Invalid(_)), IllegalAction::Drop) => dropped[u] = true,
+                (Err(e), _) => return Err(e),
+            }
         }
         for &u in &e.acting {
             if !actions.iter().any(|&(v, _)| v == u) {
@@ -287,16 +359,31 @@ impl Env {
                 )));
             }
         }
+        let discount = self.config.agent.reward_discount;
         let e = self.episode.as_mut().expect("checked");
         for &(u, a) in actions {
+            if dropped[u] {
+                e.illegal[u] += 1;
+                continue;
+            }
             if let Some(r) = e.engine.controller_protocol(u).decision_request() {
                 e.last_decision[u] = Some(r.t);
+                // The move before this decision has ended: its reward is
+                // the cumulative reward's next term.
+                if e.decisions[u] > 0 {
+                    e.cumulative_reward[u] += e.discount_power[u] * f64::from(e.move_reward[u]);
+                    e.discount_power[u] *= discount;
+                }
+                e.move_reward[u] = 0;
+                e.decisions[u] += 1;
+                e.visited[u].insert(r.state_index);
                 let mv = Move::ALL[usize::try_from(a).expect("checked")];
                 e.engine.decide(u, mv).map_err(EnvError::Invalid)?;
             }
         }
         e.chosen.clear();
         e.steps.push(actions.to_vec());
+        e.dropped = dropped;
         e.acting = e.engine.advance(&mut NoObserver);
         let pops = e.engine.server().core().pops();
         for (u, r) in e.rewards.iter_mut().enumerate() {
@@ -309,7 +396,31 @@ impl Env {
             }
         }
         e.pops.copy_from_slice(pops);
+        for (m, r) in e.move_reward.iter_mut().zip(&e.rewards) {
+            *m += r;
+        }
         Ok(())
+    }
+
+    /// Whose actions the last step dropped as illegal
+    /// ([`IllegalAction::Drop`]).
+    pub fn dropped(&self) -> Result<&[bool], EnvError> {
+        Ok(&self.episode()?.dropped)
+    }
+
+    /// Each agent's episode so far ([`AgentStats`]).
+    pub fn stats(&self) -> Result<Vec<AgentStats>, EnvError> {
+        let e = self.episode()?;
+        let pops = e.engine.server().core().pops();
+        Ok((0..self.uavs())
+            .map(|u| AgentStats {
+                pops: pops[u],
+                cumulative_reward: e.cumulative_reward[u],
+                states_visited: e.visited[u].len(),
+                decisions: e.decisions[u],
+                illegal_actions: e.illegal[u],
+            })
+            .collect())
     }
 
     /// The turn-based form: the UAV whose action is awaited now, the
@@ -598,6 +709,50 @@ mod tests {
             e.step(&actions).unwrap();
         }
         assert!(popped, "a popped bubble shows with its relapse timer");
+    }
+
+    #[test]
+    fn a_dropped_illegal_action_asks_the_agent_again_at_the_same_time() {
+        let mut e = env(30.0);
+        e.set_illegal_action(IllegalAction::Drop);
+        e.reset(Some(1), Some(&[vec![0, 0, 0], vec![1, 1, 1]])).unwrap();
+        let left = Move::ALL.iter().position(|m| m.name() == "move_left").unwrap() as i64;
+        let before = e.observe(0).unwrap();
+        e.step(&[(0, left)]).unwrap();
+        assert_eq!(e.dropped().unwrap(), &[true, false]);
+        assert_eq!(e.time().unwrap(), 0.0);
+        assert_eq!(e.acting().unwrap(), &[0]);
+        assert_eq!(e.observe(0).unwrap(), before);
+        e.step(&[(0, 99)]).unwrap();
+        assert_eq!(e.stats().unwrap()[0].illegal_actions, 2);
+        assert!(matches!(e.step(&[(5, 0)]), Err(EnvError::Invalid(_))), "an unknown agent is still refused");
+        let right = Move::ALL.iter().position(|m| m.name() == "move_right").unwrap() as i64;
+        e.step(&[(0, right)]).unwrap();
+        assert_eq!(e.dropped().unwrap(), &[false, false]);
+        assert_eq!(e.stats().unwrap()[0].decisions, 1);
+    }
+
+    #[test]
+    fn the_stats_count_as_the_built_in_agents_count() {
+        let mut e = env(60.0);
+        e.reset(Some(6), None).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let mut decided = vec![0u64; e.uavs()];
+        while !e.finished().unwrap() {
+            let actions: Vec<(usize, i64)> =
+                e.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&e, u, &mut rng))).collect();
+            for &(u, _) in &actions {
+                decided[u] += 1;
+            }
+            e.step(&actions).unwrap();
+        }
+        let stats = e.stats().unwrap();
+        for (u, s) in stats.iter().enumerate() {
+            assert_eq!(s.decisions, decided[u]);
+            assert_eq!(s.pops, e.pops().unwrap()[u]);
+            assert!(s.states_visited >= 1 && s.states_visited as u64 <= s.decisions);
+            assert!(s.cumulative_reward >= 0.0 && s.cumulative_reward <= f64::from(s.pops));
+        }
     }
 
     #[test]
