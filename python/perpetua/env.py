@@ -412,7 +412,9 @@ class PerpetuaAECEnv(AECEnv):
     its final ``step(None)``. Takes the same keyword arguments as
     :class:`PerpetuaParallelEnv`."""
 
-    metadata = {"name": "perpetua_v0", "render_modes": list(RENDER_MODES), "is_parallelizable": True}
+    # Not parallelizable in PettingZoo's sense: only the UAVs that act are
+    # selected, not every agent in a cycle (aec_to_parallel needs that).
+    metadata = {"name": "perpetua_v0", "render_modes": list(RENDER_MODES), "is_parallelizable": False}
 
     def __init__(self, render_mode: str | None = None, **config: Any):
         super().__init__()

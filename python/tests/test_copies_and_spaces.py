@@ -145,3 +145,21 @@ def test_the_top_view_shows_the_grid_the_uavs_and_the_bubbles():
     assert view.startswith("t = 0.00 s") and "B" in view and "0" in view.splitlines()[-1]
     with pytest.raises(ValueError, match="'human', 'rgb_array', 'ansi'"):
         perpetua.parallel_env(render_mode="pixels")
+
+
+@pytest.mark.parametrize("obs_type", ["flat", "index"])
+def test_pettingzoos_seed_tests_pass_for_every_observation_type(obs_type):
+    from pettingzoo.test import parallel_seed_test, seed_test
+
+    parallel_seed_test(lambda: perpetua.parallel_env(duration_s=20.0, obs_type=obs_type), num_cycles=50)
+    seed_test(lambda: perpetua.env(duration_s=20.0, obs_type=obs_type), num_cycles=50)
+
+
+def test_the_parallel_form_converts_to_an_aec_one_and_the_aec_form_says_it_does_not_convert_back():
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    api_test(parallel_to_aec(perpetua.parallel_env(duration_s=20.0)), num_cycles=200)
+    # The AEC form selects only the UAVs that act, not every agent in a
+    # cycle, so aec_to_parallel does not apply: its metadata says so.
+    assert perpetua.env().metadata["is_parallelizable"] is False
+    assert perpetua.parallel_env().metadata["is_parallelizable"] is True

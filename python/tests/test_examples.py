@@ -21,3 +21,13 @@ def test_the_python_q_learner_sits_beside_the_built_in_q():
 def test_the_speed_benchmark_prints_its_three_loops():
     rows = run("env_speed.py", "--duration", "20")
     assert len(rows) == 4 and "Rust experiment" in rows[3]
+
+
+def test_the_supersuit_training_loop_learns_something():
+    rows = run("supersuit_training.py", "--envs", "2", "--steps", "1500", "--duration", "30")
+    assert rows[0].startswith("| steps |") and len(rows) == 4
+
+
+def test_the_gymnasium_training_loop_plays_its_episodes():
+    rows = run("gymnasium_training.py", "--episodes", "2", "--duration", "30")
+    assert rows[0].startswith("| episode |") and len(rows) == 3
