@@ -39,7 +39,8 @@ def main():
             action = int(rng.choice(choices) if rng.random() < eps else choices[np.argmax(row[choices])])
             state, reward, _, truncated, info = env.step(action)
             nxt = q.setdefault(int(state), np.where(info["action_mask"].astype(bool), 0.0, -np.inf))
-            target = reward + (0.0 if truncated else gamma ** info["tau"] * nxt.max())
+            # Truncation is not an end of the world's rewards: bootstrap.
+            target = reward + gamma ** info["tau"] * nxt.max()
             row[action] += alpha * (target - row[action])
         pops = env.unwrapped.core.pops()
         print(f"| {episode} | {eps:.2f} | {pops[0]} | {pops[1]} |")

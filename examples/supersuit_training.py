@@ -30,33 +30,46 @@ def main():
     rng = np.random.default_rng(1)
     q: dict[bytes, np.ndarray] = {}
     alpha, gamma = 0.1, 0.95
-    observations, _ = vec.reset(seed=1)
-    last = [None] * n
-    rewards_per_step = []
+    observations, infos = vec.reset(seed=1)
+    # Per slot (an agent of a copy): its move in flight, as (state, action,
+    # the bubbles credited since); the Q update comes at its next decision.
+    pending = [None] * n
+    bubbles = decisions = 0.0
+    rates = []
     for step in range(args.steps):
         eps = max(0.05, 1.0 - step / (0.5 * args.steps))
         actions = np.zeros(n, dtype=np.int64)
         for i, o in enumerate(observations):
+            if not infos[i].get("acts", True):
+                continue  # this slot's action is ignored: its move goes on
             key, legal = o[:fields].tobytes(), o[fields:] > 0.5
             row = q.setdefault(key, np.where(legal, 0.0, -np.inf))
-            if last[i] is not None:
-                (pk, pa, r) = last[i]
+            if pending[i] is not None:
+                pk, pa, r = pending[i]
                 q[pk][pa] += alpha * (r + gamma * row.max() - q[pk][pa])
             choices = np.flatnonzero(legal)
             actions[i] = rng.choice(choices) if rng.random() < eps else choices[np.argmax(row[choices])]
-            last[i] = (key, actions[i], 0.0)
-        observations, rewards, terminations, truncations, _ = vec.step(actions)
+            pending[i] = (key, actions[i], 0.0)
+            decisions += 1
+        observations, rewards, terminations, truncations, infos = vec.step(actions)
         for i in range(n):
-            last[i] = (last[i][0], last[i][1], float(rewards[i]))
+            if pending[i] is not None:
+                pending[i] = (pending[i][0], pending[i][1], pending[i][2] + float(rewards[i]))
             if terminations[i] or truncations[i]:
-                last[i] = None
-        rewards_per_step.append(float(np.mean(rewards)))
+                pending[i] = None
+        bubbles += float(np.sum(rewards))
+        rates.append((bubbles, decisions))
     vec.close()
     quarter = max(1, args.steps // 4)
+
+    def rate(a, b):
+        (b0, d0), (b1, d1) = (rates[a] if a >= 0 else (0.0, 0.0)), rates[b]
+        return (b1 - b0) / max(1.0, d1 - d0)
+
     print("| steps | bubbles per decision |")
     print("| --- | --- |")
-    print(f"| first {quarter} | {np.mean(rewards_per_step[:quarter]):.4f} |")
-    print(f"| last {quarter} | {np.mean(rewards_per_step[-quarter:]):.4f} |")
+    print(f"| first {quarter} | {rate(-1, quarter - 1):.4f} |")
+    print(f"| last {quarter} | {rate(len(rates) - quarter - 1, len(rates) - 1):.4f} |")
     print(f"| states in the table | {len(q)} |")
 
 

@@ -56,12 +56,12 @@ def _render(env, view: TopView):
     if mode == "ansi":
         return view.text()
     try:
-        import os
-
+        import matplotlib
         import matplotlib.pyplot as plt
 
-        if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-            raise ImportError("no display")
+        # matplotlib picks a non-interactive backend where no window can open.
+        if matplotlib.get_backend().lower() in ("agg", "pdf", "ps", "svg", "cairo", "template"):
+            raise ImportError(f"matplotlib's backend is {matplotlib.get_backend()}, which opens no window")
     except ImportError as why:
         if not _said_no_window:
             print(f"perpetua: render_mode 'human' shows the text view here ({why}; a window needs matplotlib and a display)")
@@ -257,7 +257,7 @@ class PerpetuaParallelEnv(ParallelEnv):
         for a, rng in state["action_space_rngs"].items():
             self._action_spaces[a].np_random.bit_generator.state = rng
         self.agents = state["agents"]
-        if state["snapshot"][1] is not None:
+        if state["snapshot"][2] is not None:
             self._view()
 
     # -- spaces ------------------------------------------------------------
@@ -311,6 +311,8 @@ class PerpetuaParallelEnv(ParallelEnv):
                 space.seed(int(np.random.SeedSequence([seed, i]).generate_state(1, np.uint64)[0]))
         self.agents = self.possible_agents[:]
         observations, _, _, infos = self._view()
+        if self.render_mode == "human":
+            self.render()
         return observations, infos
 
     def step(self, actions: dict[str, Any]):
@@ -340,8 +342,12 @@ class PerpetuaParallelEnv(ParallelEnv):
                 if dropped and self.illegal_action == "penalty":
                     rewards[agent] -= self.illegal_penalty
         if over:
+            # Not "episode": Gymnasium's RecordEpisodeStatistics and SB3's
+            # Monitor write that key themselves.
             for agent, stats in zip(self.possible_agents, self._core.stats()):
-                infos[agent]["episode"] = stats
+                infos[agent]["episode_stats"] = stats
+        if self.render_mode == "human":
+            self.render()
         terminations = dict.fromkeys(self.agents, False)
         truncations = dict.fromkeys(self.agents, over)
         if over:

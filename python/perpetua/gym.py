@@ -38,6 +38,13 @@ class PerpetuaGymEnv(gymnasium.Env):
         self.observation_space = self._env.observation_space(self.agent)
         self.action_space = self._env.action_space(self.agent)
         self._partners: dict[str, BuiltIn] = {}
+        self._started = False
+
+    def __getstate__(self):
+        raise TypeError(
+            "a PerpetuaGymEnv cannot be copied (its partners are Rust learners mid-episode); "
+            "copy perpetua.parallel_env() instead, or make a new one with gymnasium.make"
+        )
 
     @property
     def core(self):
@@ -49,14 +56,13 @@ class PerpetuaGymEnv(gymnasium.Env):
         self._observations, self._infos = self._env.reset(seed=seed, options=options)
         self._partners = {a: BuiltIn(self._env, a, self.partner) for a in self._env.possible_agents[1:]}
         self._since = dict.fromkeys(self._partners, 0.0)
-        held = 0.0
-        if not self._infos[self.agent]["acts"]:
-            held, _ = self._run({})
-        self._held = held
+        self._started = True
+        # uav_0 takes the first turn of every episode (docs/world.md, "The
+        # tick"), so the learner acts at once.
         return self._observations[self.agent], self._infos[self.agent]
 
     def step(self, action):
-        if not self._partners:
+        if not self._started:
             raise ResetNeeded("call reset() before step()")
         if not self._env.agents:
             raise ResetNeeded("the episode is over; call reset()")
@@ -64,17 +70,9 @@ class PerpetuaGymEnv(gymnasium.Env):
         index = self._env._action_index(self.agent, action)
         if self._env.illegal_action == "raise":
             self.core.check_action(0, index)
-        else:
-            try:
-                self.core.check_action(0, index)
-            except ValueError:
-                # Dropped: the learner acts again, at the same time.
-                penalty = self._env.illegal_penalty if self._env.illegal_action == "penalty" else 0.0
-                info = dict(self._infos[self.agent], illegal=True)
-                return self._observations[self.agent], -penalty, False, False, info
+        # With "no-op" or "penalty" the core drops an illegal action and the
+        # learner acts again at once: _run returns after that one step.
         reward, over = self._run({self.agent: index})
-        reward += self._held
-        self._held = 0.0
         return self._observations[self.agent], reward, False, over, self._infos[self.agent]
 
     def _run(self, actions: dict[str, int]) -> tuple[float, bool]:

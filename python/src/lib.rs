@@ -153,21 +153,36 @@ impl Core {
     /// starts, every step's (uav, action) pairs and the turn-based form's
     /// actions so far), for `restore`.
     #[allow(clippy::type_complexity)]
-    fn snapshot(&self) -> (u64, Option<(u64, Vec<Vec<i64>>, Vec<Vec<(usize, i64)>>, Vec<(usize, i64)>)>) {
+    fn snapshot(
+        &self,
+    ) -> (u64, &'static str, Option<(u64, Vec<Vec<i64>>, Vec<Vec<(usize, i64)>>, Vec<(usize, i64)>)>) {
         let s = self.env.snapshot();
-        (s.next_seed, s.episode.map(|e| (e.seed, e.starts, e.steps, e.chosen)))
+        let mode = match s.illegal_action {
+            IllegalAction::Raise => "raise",
+            IllegalAction::Drop => "drop",
+        };
+        (s.next_seed, mode, s.episode.map(|e| (e.seed, e.starts, e.steps, e.chosen)))
     }
 
     /// Becomes the copy `snapshot` describes, replaying its episode.
     #[allow(clippy::type_complexity)]
     fn restore(
         &mut self,
-        snapshot: (u64, Option<(u64, Vec<Vec<i64>>, Vec<Vec<(usize, i64)>>, Vec<(usize, i64)>)>),
+        snapshot: (u64, String, Option<(u64, Vec<Vec<i64>>, Vec<Vec<(usize, i64)>>, Vec<(usize, i64)>)>),
     ) -> PyResult<()> {
-        let (next_seed, episode) = snapshot;
+        let (next_seed, mode, episode) = snapshot;
+        let illegal_action = match mode.as_str() {
+            "raise" => IllegalAction::Raise,
+            "drop" => IllegalAction::Drop,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "a snapshot's illegal action mode is \"raise\" or \"drop\", not {other:?}"
+                )))
+            }
+        };
         let episode =
             episode.map(|(seed, starts, steps, chosen)| EpisodeRecipe { seed, starts, steps, chosen });
-        self.env.restore(&Snapshot { next_seed, episode }).map_err(py_err)
+        self.env.restore(&Snapshot { next_seed, illegal_action, episode }).map_err(py_err)
     }
 
     /// What a step does with an illegal action: "raise" (a ValueError) or
@@ -177,7 +192,11 @@ impl Core {
         let mode = match mode {
             "raise" => IllegalAction::Raise,
             "drop" => IllegalAction::Drop,
-            other => return Err(PyValueError::new_err(format!("illegal action mode {other:?} is not \"raise\" or \"drop\""))),
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "illegal action mode {other:?} is not \"raise\" or \"drop\""
+                )))
+            }
         };
         self.env.set_illegal_action(mode);
         Ok(())

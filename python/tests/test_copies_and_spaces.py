@@ -125,8 +125,9 @@ def test_pettingzoos_render_test_passes(capsys):
     from pettingzoo.test import render_test
 
     render_test(lambda render_mode=None: perpetua.env(duration_s=20.0, render_mode=render_mode))
-    # Without a display, "human" shows the text view and says why, once.
-    assert capsys.readouterr().out.count("render_mode 'human' shows the text view") <= 1
+    # Here no window opens: "human" prints the text view, at each reset and
+    # step and on render().
+    assert capsys.readouterr().out.count("t = ") >= 5
 
 
 def test_the_top_view_shows_the_grid_the_uavs_and_the_bubbles():

@@ -23,7 +23,7 @@ def test_the_speed_benchmark_prints_its_three_loops():
     assert len(rows) == 4 and "Rust experiment" in rows[3]
 
 
-def test_the_supersuit_training_loop_learns_something():
+def test_the_supersuit_training_loop_runs_and_prints_its_table():
     rows = run("supersuit_training.py", "--envs", "2", "--steps", "1500", "--duration", "30")
     assert rows[0].startswith("| steps |") and len(rows) == 4
 

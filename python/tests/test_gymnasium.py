@@ -56,6 +56,30 @@ def test_a_refused_action_names_the_learner_and_changes_nothing():
         gymnasium.make("perpetua/Perpetua-v0", partner="ppo")
 
 
+def test_a_no_op_illegal_action_is_counted_and_the_learner_acts_again():
+    env = gymnasium.make("perpetua/Perpetua-v0", duration_s=10.0, illegal_action="penalty").unwrapped
+    env.reset(seed=1, options={"starts": [[0, 0, 0], [1, 1, 1]]})
+    observation, reward, _, truncated, info = env.step(0)  # move_left leaves the grid
+    assert reward == -1.0 and info["illegal"] and info["t"] == 0.0 and not truncated
+    while not truncated:
+        observation, reward, _, truncated, info = env.step(int(np.flatnonzero(info["action_mask"])[0]))
+    assert info["episode_stats"]["illegal_actions"] == 1
+
+
+def test_one_uav_alone_steps():
+    env = gymnasium.make("perpetua/Perpetua-v0", duration_s=10.0, experiment={"uavs": 1}, world={"bubbles": [{"name": "bubble_1", "position": [-2.0, 0.0, 2.0]}]}).unwrapped
+    env.reset(seed=1)
+    env.step(env.action_space.sample())
+
+
+def test_the_gymnasium_env_says_it_cannot_be_copied():
+    import copy
+
+    env = gymnasium.make("perpetua/Perpetua-v0", duration_s=10.0).unwrapped
+    with pytest.raises(TypeError, match="cannot be copied"):
+        copy.deepcopy(env)
+
+
 def test_it_runs_in_an_async_vector_env():
     envs = gymnasium.vector.AsyncVectorEnv(
         [lambda: gymnasium.make("perpetua/Perpetua-v0", duration_s=10.0, obs_type="flat")] * 2

@@ -40,12 +40,13 @@ def test_the_final_infos_carry_the_episode_as_the_built_in_agents_count_it():
         assert stats[u]["pops"] == uav["pops"]
         assert stats[u]["cumulative_reward"] == pytest.approx(uav["cumulative_reward"], abs=1e-12)
         assert stats[u]["decisions"] == uav["decisions"]
+        assert stats[u]["states_visited"] == uav["states_visited"]
     env.reset(seed=3)
     over = False
     while not over:
         _, _, _, truncations, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
         over = all(truncations.values())
-    assert set(infos["uav_0"]["episode"]) == {"pops", "cumulative_reward", "states_visited", "decisions", "illegal_actions"}
+    assert set(infos["uav_0"]["episode_stats"]) == {"pops", "cumulative_reward", "states_visited", "decisions", "illegal_actions"}
 
 
 @pytest.mark.parametrize(

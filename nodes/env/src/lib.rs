@@ -130,6 +130,8 @@ struct Episode {
 pub struct Snapshot {
     /// The seed the next reset without one takes.
     pub next_seed: u64,
+    /// What the steps did with illegal actions (their replay does the same).
+    pub illegal_action: IllegalAction,
     /// The episode under way, if any.
     pub episode: Option<EpisodeRecipe>,
 }
@@ -338,8 +340,13 @@ impl Env {
             )));
         }
         let mut dropped = vec![false; self.uavs()];
-        for &(u, a) in actions {
+        for (k, &(u, a)) in actions.iter().enumerate() {
             self.uav(u)?;
+            if actions[..k].iter().any(|&(v, _)| v == u) {
+                return Err(EnvError::Invalid(format!(
+                    "uav_{u} has two actions in one step; give each agent one"
+                )));
+            }
             match (self.check_action(u, a), self.illegal_action) {
                 (Ok(()), _) => {}
                 (Err(EnvError::Invalid(_)), IllegalAction::Drop) => dropped[u] = true,
@@ -367,7 +374,10 @@ impl Env {
                 continue;
             }
             if let Some(r) = e.engine.controller_protocol(u).decision_request() {
-                e.last_decision[u] = Some(r.t);
+                let (t, state_index) = (r.t, r.state_index);
+                let mv = Move::ALL[usize::try_from(a).expect("checked")];
+                e.engine.decide(u, mv).map_err(EnvError::Invalid)?;
+                e.last_decision[u] = Some(t);
                 // The move before this decision has ended: its reward is
                 // the cumulative reward's next term.
                 if e.decisions[u] > 0 {
@@ -376,9 +386,7 @@ impl Env {
                 }
                 e.move_reward[u] = 0;
                 e.decisions[u] += 1;
-                e.visited[u].insert(r.state_index);
-                let mv = Move::ALL[usize::try_from(a).expect("checked")];
-                e.engine.decide(u, mv).map_err(EnvError::Invalid)?;
+                e.visited[u].insert(state_index);
             }
         }
         e.chosen.clear();
@@ -523,18 +531,18 @@ impl Env {
         })
     }
 
-    /// The whole world as numbers, [`Env::state_bounds`] apart: per UAV
-    /// its position x, y, z (metres, clipped to the bounds); per bubble
+    /// The whole world as numbers, within [`Env::state_bounds`]: per UAV
+    /// its position x, y, z (metres); per bubble
     /// whether it is in the world (1) or popped (0), and its relapse timer
     /// (seconds until it may come back, 0 once it may); last the simulated
     /// time.
     pub fn state(&self) -> Result<Vec<f64>, EnvError> {
         let e = self.episode()?;
-        let (low, high) = self.state_bounds();
+        let capacity = 3 * self.uavs() + 2 * self.config.world.bubbles.len() + 1;
         let t = e.engine.time();
         let world = e.engine.server().core().world();
         let relapse = world.config().relapse_time_s;
-        let mut v = Vec::with_capacity(low.len());
+        let mut v = Vec::with_capacity(capacity);
         for p in e.engine.physics().positions() {
             v.extend([p.x, p.y, p.z]);
         }
@@ -546,7 +554,7 @@ impl Env {
             v.extend([if b.available { 1.0 } else { 0.0 }, timer]);
         }
         v.push(t);
-        Ok(v.iter().zip(low.iter().zip(&high)).map(|(x, (lo, hi))| x.clamp(*lo, *hi)).collect())
+        Ok(v)
     }
 
     /// The bounds of [`Env::state`], (low, high): positions within two
@@ -577,6 +585,7 @@ impl Env {
     pub fn snapshot(&self) -> Snapshot {
         Snapshot {
             next_seed: self.next_seed,
+            illegal_action: self.illegal_action,
             episode: self.episode.as_ref().map(|e| EpisodeRecipe {
                 seed: e.seed,
                 starts: e
@@ -594,6 +603,7 @@ impl Env {
     /// the copy `snapshot` describes, replaying its episode.
     pub fn restore(&mut self, snapshot: &Snapshot) -> Result<(), EnvError> {
         self.episode = None;
+        self.illegal_action = snapshot.illegal_action;
         if let Some(r) = &snapshot.episode {
             self.reset(Some(r.seed), Some(&r.starts))?;
             for step in &r.steps {
@@ -678,7 +688,9 @@ mod tests {
             a.step(&actions).unwrap();
         }
         let mut b = env(30.0);
+        b.set_illegal_action(IllegalAction::Drop);
         b.restore(&a.snapshot()).unwrap();
+        assert_eq!(b.illegal_action(), IllegalAction::Raise, "the snapshot's mode");
         assert_eq!(b.snapshot(), a.snapshot());
         while !a.finished().unwrap() {
             let actions: Vec<(usize, i64)> =
@@ -726,6 +738,7 @@ mod tests {
         e.step(&[(0, 99)]).unwrap();
         assert_eq!(e.stats().unwrap()[0].illegal_actions, 2);
         assert!(matches!(e.step(&[(5, 0)]), Err(EnvError::Invalid(_))), "an unknown agent is still refused");
+        assert!(matches!(e.step(&[(0, 1), (0, 1)]), Err(EnvError::Invalid(_))), "two actions of one agent");
         let right = Move::ALL.iter().position(|m| m.name() == "move_right").unwrap() as i64;
         e.step(&[(0, right)]).unwrap();
         assert_eq!(e.dropped().unwrap(), &[false, false]);
@@ -733,7 +746,7 @@ mod tests {
     }
 
     #[test]
-    fn the_stats_count_as_the_built_in_agents_count() {
+    fn the_stats_add_up_over_an_episode() {
         let mut e = env(60.0);
         e.reset(Some(6), None).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(6);
