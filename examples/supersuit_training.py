@@ -2,6 +2,7 @@
 shared by every UAV of N copies of the environment (obs_type="flat",
 illegal actions dropped as no-ops), stepped together.
 
+    pip install supersuit   # beside ./python
     python examples/supersuit_training.py [--envs 4] [--steps 4000] [--duration 60]
 
 It prints the bubbles per decision in the first and the last quarter of

@@ -31,3 +31,12 @@ def test_the_supersuit_training_loop_runs_and_prints_its_table():
 def test_the_gymnasium_training_loop_plays_its_episodes():
     rows = run("gymnasium_training.py", "--episodes", "2", "--duration", "30")
     assert rows[0].startswith("| episode |") and len(rows) == 3
+
+
+def test_the_ten_lines_of_the_docs_give_the_same_pops_run_after_run():
+    docs = pathlib.Path(__file__).resolve().parents[2] / "docs" / "python-environment.md"
+    text = docs.read_text()
+    code = text.split("### Ten lines", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    code = code.replace("duration_s=300.0", "duration_s=60.0")
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout for _ in range(2)]
+    assert runs[0] == runs[1] and runs[0].startswith("[")
