@@ -157,11 +157,7 @@ impl Core {
         &self,
     ) -> (u64, &'static str, Option<(u64, Vec<Vec<i64>>, Vec<Vec<(usize, i64)>>, Vec<(usize, i64)>)>) {
         let s = self.env.snapshot();
-        let mode = match s.illegal_action {
-            IllegalAction::Raise => "raise",
-            IllegalAction::Drop => "drop",
-        };
-        (s.next_seed, mode, s.episode.map(|e| (e.seed, e.starts, e.steps, e.chosen)))
+        (s.next_seed, s.illegal_action.name(), s.episode.map(|e| (e.seed, e.starts, e.steps, e.chosen)))
     }
 
     /// Becomes the copy `snapshot` describes, replaying its episode.
@@ -171,15 +167,7 @@ impl Core {
         snapshot: (u64, String, Option<(u64, Vec<Vec<i64>>, Vec<Vec<(usize, i64)>>, Vec<(usize, i64)>)>),
     ) -> PyResult<()> {
         let (next_seed, mode, episode) = snapshot;
-        let illegal_action = match mode.as_str() {
-            "raise" => IllegalAction::Raise,
-            "drop" => IllegalAction::Drop,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "a snapshot's illegal action mode is \"raise\" or \"drop\", not {other:?}"
-                )))
-            }
-        };
+        let illegal_action = IllegalAction::from_name(&mode).map_err(py_err)?;
         let episode =
             episode.map(|(seed, starts, steps, chosen)| EpisodeRecipe { seed, starts, steps, chosen });
         self.env.restore(&Snapshot { next_seed, illegal_action, episode }).map_err(py_err)
@@ -189,16 +177,7 @@ impl Core {
     /// "drop" (the agent acts again, at the same time; `dropped()` says
     /// whose).
     fn set_illegal_action(&mut self, mode: &str) -> PyResult<()> {
-        let mode = match mode {
-            "raise" => IllegalAction::Raise,
-            "drop" => IllegalAction::Drop,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "illegal action mode {other:?} is not \"raise\" or \"drop\""
-                )))
-            }
-        };
-        self.env.set_illegal_action(mode);
+        self.env.set_illegal_action(IllegalAction::from_name(mode).map_err(py_err)?);
         Ok(())
     }
 

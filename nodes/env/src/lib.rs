@@ -47,6 +47,23 @@ pub enum IllegalAction {
     Drop,
 }
 
+impl IllegalAction {
+    /// The mode's name: "raise" or "drop".
+    pub fn name(self) -> &'static str {
+        match self {
+            IllegalAction::Raise => "raise",
+            IllegalAction::Drop => "drop",
+        }
+    }
+
+    /// The mode named `name`, or the error naming the two.
+    pub fn from_name(name: &str) -> Result<Self, EnvError> {
+        [IllegalAction::Raise, IllegalAction::Drop].into_iter().find(|m| m.name() == name).ok_or_else(|| {
+            EnvError::Invalid(format!("illegal action mode {name:?} is not \"raise\" or \"drop\""))
+        })
+    }
+}
+
 /// One agent's episode so far, as the built-in agents' telemetry counts
 /// it: pops, the cumulative reward over finished moves, the states decided
 /// in, decisions, and actions dropped as illegal.
@@ -645,6 +662,11 @@ mod tests {
         Env::new(config, "external")
     }
 
+    /// A legal action for every acting UAV, drawn with `rng`.
+    fn legal_actions(env: &Env, rng: &mut ChaCha8Rng) -> Vec<(usize, i64)> {
+        env.acting().unwrap().iter().map(|&u| (u, legal(env, u, rng))).collect()
+    }
+
     /// A legal action for `uav` from its mask, drawn with `rng`.
     fn legal(env: &Env, uav: usize, rng: &mut ChaCha8Rng) -> i64 {
         let mask = env.observe(uav).unwrap().action_mask;
@@ -663,8 +685,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut steps = Vec::new();
         while !e.finished().unwrap() {
-            let actions: Vec<(usize, i64)> =
-                e.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&e, u, &mut rng))).collect();
+            let actions = legal_actions(&e, &mut rng);
             e.step(&actions).unwrap();
             let observations = (0..e.uavs()).map(|u| e.observe(u).unwrap()).collect();
             steps.push((
@@ -683,8 +704,7 @@ mod tests {
         a.reset(Some(11), None).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         for _ in 0..5 {
-            let actions: Vec<(usize, i64)> =
-                a.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&a, u, &mut rng))).collect();
+            let actions = legal_actions(&a, &mut rng);
             a.step(&actions).unwrap();
         }
         let mut b = env(30.0);
@@ -693,8 +713,7 @@ mod tests {
         assert_eq!(b.illegal_action(), IllegalAction::Raise, "the snapshot's mode");
         assert_eq!(b.snapshot(), a.snapshot());
         while !a.finished().unwrap() {
-            let actions: Vec<(usize, i64)> =
-                a.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&a, u, &mut rng))).collect();
+            let actions = legal_actions(&a, &mut rng);
             a.step(&actions).unwrap();
             b.step(&actions).unwrap();
             assert_eq!(a.time().unwrap().to_bits(), b.time().unwrap().to_bits());
@@ -716,8 +735,7 @@ mod tests {
             assert_eq!(state.len(), 3 * e.uavs() + 2 * 3 + 1);
             assert!(state.iter().zip(low.iter().zip(&high)).all(|(x, (lo, hi))| lo <= x && x <= hi));
             popped |= state[6..12].chunks(2).any(|b| b[0] == 0.0 && b[1] > 0.0);
-            let actions: Vec<(usize, i64)> =
-                e.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&e, u, &mut rng))).collect();
+            let actions = legal_actions(&e, &mut rng);
             e.step(&actions).unwrap();
         }
         assert!(popped, "a popped bubble shows with its relapse timer");
@@ -752,8 +770,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(6);
         let mut decided = vec![0u64; e.uavs()];
         while !e.finished().unwrap() {
-            let actions: Vec<(usize, i64)> =
-                e.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&e, u, &mut rng))).collect();
+            let actions = legal_actions(&e, &mut rng);
             for &(u, _) in &actions {
                 decided[u] += 1;
             }
@@ -827,8 +844,7 @@ mod tests {
         let mut rewards = vec![0u32; e.uavs()];
         let mut steps = 0;
         while !e.finished().unwrap() {
-            let actions: Vec<(usize, i64)> =
-                e.acting().unwrap().to_vec().into_iter().map(|u| (u, legal(&e, u, &mut rng))).collect();
+            let actions = legal_actions(&e, &mut rng);
             assert!(!actions.is_empty(), "a step that is not the last awaits a decision");
             e.step(&actions).unwrap();
             for (u, r) in e.rewards().unwrap().iter().enumerate() {

@@ -167,28 +167,6 @@ impl EpisodeWatcher {
         }
     }
 
-    /// Takes samples as they come until `until` says so (it is asked after
-    /// each batch), `limit` has passed or a stop is requested: whether
-    /// `until` was met.
-    pub fn wait_for(
-        &mut self,
-        limit: std::time::Duration,
-        mut until: impl FnMut(&Self) -> bool,
-    ) -> std::io::Result<bool> {
-        let deadline = std::time::Instant::now() + limit;
-        loop {
-            self.poll();
-            if until(self) {
-                return Ok(true);
-            }
-            if std::time::Instant::now() >= deadline
-                || self.events.wait(Some(deadline))?.contains(&crate::wait::STOP)
-            {
-                return Ok(false);
-            }
-        }
-    }
-
     /// Decisions seen so far, per UAV.
     pub fn decisions(&self) -> Vec<usize> {
         self.seen_telemetry.iter().map(Vec::len).collect()

@@ -30,6 +30,18 @@ use crate::{
 // `max_sample_size` is not reassembled, and the buffers of one writer, and of
 // all the participant's readers together, stay within budgets: a fragment that
 // would need more is dropped (a reliable writer sends it again).
+/// Why a DATA_FRAG's sizes are refused before anything is allocated.
+enum Refused {
+  /// sampleSize does not fit a usize.
+  Unreadable,
+  /// fragmentSize 0, or above sampleSize (the sample size given).
+  FragmentSize(usize),
+  /// sampleSize above the largest sample allowed.
+  TooLarge(usize),
+  /// No fragment in the sample.
+  NoFragments,
+}
+
 #[derive(Debug)]
 pub(crate) struct ReassemblyLimits {
   max_sample_size: usize,
@@ -87,6 +99,24 @@ struct AssemblyBuffer {
 }
 
 impl AssemblyBuffer {
+  /// perpetua: the size of the sample `datafrag` is a fragment of, if its
+  /// sizes are sane (the budgets aside): what `new` and best-effort
+  /// eviction both check first.
+  fn sample_size(datafrag: &DataFrag, limits: &ReassemblyLimits) -> Result<usize, Refused> {
+    let data_size: usize = datafrag.data_size.try_into().map_err(|_| Refused::Unreadable)?;
+    let fragment_size = usize::from(datafrag.fragment_size);
+    if fragment_size == 0 || fragment_size > data_size {
+      return Err(Refused::FragmentSize(data_size));
+    }
+    if data_size > limits.max_sample_size {
+      return Err(Refused::TooLarge(data_size));
+    }
+    if usize::from(datafrag.total_number_of_fragments()) == 0 {
+      return Err(Refused::NoFragments);
+    }
+    Ok(data_size)
+  }
+
   /// A buffer for the sample `datafrag` is a fragment of, if its sizes are
   /// sane and `writer_in_use` (the writer's buffers' bytes) leaves room.
   pub fn new(
@@ -94,26 +124,32 @@ impl AssemblyBuffer {
     limits: &Rc<ReassemblyLimits>,
     writer_in_use: usize,
   ) -> Option<Self> {
-    let data_size: usize = datafrag.data_size.try_into().ok()?;
     let fragment_size: u16 = datafrag.fragment_size;
+    let data_size = match Self::sample_size(datafrag, limits) {
+      Ok(size) => size,
+      Err(Refused::Unreadable) => return None,
+      Err(Refused::FragmentSize(data_size)) => {
+        crate::warn_limited!(
+          "Cannot create AssemblyBuffer: fragment_size={fragment_size} data_size={data_size}"
+        );
+        return None;
+      }
+      Err(Refused::TooLarge(data_size)) => {
+        crate::warn_limited!(
+          "Dropping DATA_FRAG {:?} of writer {:?}: its sample of {data_size} bytes is larger \
+           than the {} bytes allowed",
+          datafrag.writer_sn,
+          datafrag.writer_id,
+          limits.max_sample_size
+        );
+        return None;
+      }
+      Err(Refused::NoFragments) => {
+        crate::warn_limited!("Cannot create AssemblyBuffer: zero fragment count");
+        return None;
+      }
+    };
     debug!("new AssemblyBuffer data_size={data_size} frag_size={fragment_size}");
-
-    if fragment_size == 0 || fragment_size as usize > data_size {
-      crate::warn_limited!(
-        "Cannot create AssemblyBuffer: fragment_size={fragment_size} data_size={data_size}"
-      );
-      return None;
-    }
-    if data_size > limits.max_sample_size {
-      crate::warn_limited!(
-        "Dropping DATA_FRAG {:?} of writer {:?}: its sample of {data_size} bytes is larger than \
-         the {} bytes allowed",
-        datafrag.writer_sn,
-        datafrag.writer_id,
-        limits.max_sample_size
-      );
-      return None;
-    }
     let participant_in_use = limits.in_use.get();
     if writer_in_use + data_size > limits.per_writer
       || participant_in_use + data_size > limits.per_participant
@@ -131,10 +167,6 @@ impl AssemblyBuffer {
     }
 
     let fragment_count = usize::from(datafrag.total_number_of_fragments());
-    if fragment_count == 0 {
-      crate::warn_limited!("Cannot create AssemblyBuffer: zero fragment count");
-      return None;
-    }
 
     // Zeroed by the allocator: the pages of a large buffer take memory only
     // as fragments are written into them.
@@ -414,17 +446,9 @@ impl FragmentAssembler {
   // giving up this writer's older samples makes room (another writer's
   // share of the participant's budget is not this writer's to free).
   fn make_room_for_newer_sample(&mut self, datafrag: &DataFrag) {
-    let Ok(data_size) = usize::try_from(datafrag.data_size) else {
+    let Ok(data_size) = AssemblyBuffer::sample_size(datafrag, &self.limits) else {
       return;
     };
-    let fragment_size = usize::from(datafrag.fragment_size);
-    if data_size > self.limits.max_sample_size
-      || fragment_size == 0
-      || fragment_size > data_size
-      || usize::from(datafrag.total_number_of_fragments()) == 0
-    {
-      return;
-    }
     let older: usize = self
       .assembly_buffers
       .range(..datafrag.writer_sn)
